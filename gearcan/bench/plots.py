@@ -1,0 +1,170 @@
+"""Figures of `gearcan bench --plot`: the paper's Fig. 6 (locations and speeds) and Fig. 7/8 (residuals, relay,
+signatures) for one maneuver, as PNG files (matplotlib, Agg backend).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gearcan.core.types import BatchEstimate, Inputs
+
+RAD_S_TO_RPM = 60.0 / (2.0 * np.pi)
+
+
+def _plt() -> Any:
+    try:
+        import matplotlib
+    except ImportError as exc:  # pragma: no cover - matplotlib is a dev/plot extra
+        from gearcan.errors import GearcanError
+
+        raise GearcanError("--plot needs matplotlib (pip install 'gearcan[plot]')") from exc
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def relay(norms: np.ndarray, eps_low: float, eps_high: float) -> np.ndarray:
+    """The passive-hysteresis relay F_hyst: true below eps_low, false above eps_high, else the previous value."""
+    h = np.zeros(norms.shape, dtype=bool)
+    state = np.zeros(norms.shape[1:], dtype=bool)
+    for k in range(norms.shape[0]):
+        x = norms[k]
+        state = np.where(x < eps_low, True, np.where(x > eps_high, False, state))
+        h[k] = state
+    return h
+
+
+def _loc_axis(ax: Any, gears: tuple[int, ...]) -> None:
+    ticks = sorted(set(gears) | {0})
+    ax.set_yticks(ticks)
+    ax.set_yticklabels(["N" if g == 0 else "R" if g < 0 else str(g) for g in ticks])
+    ax.set_ylabel("location")
+    ax.grid(True, alpha=0.3)
+
+
+def _thresholds(estimator: Any) -> tuple[float | None, float | None, float | None]:
+    tuning = getattr(estimator, "tuning", None)
+    lo = getattr(tuning, "eps_low_rad_s", None)
+    hi = getattr(tuning, "eps_high_rad_s", None)
+    td = getattr(tuning, "t_delay_s", None)
+    return lo, hi, td
+
+
+def fig6(path: Path, run: Any, inputs: Inputs, estimates: Mapping[str, BatchEstimate], vehicle: Any) -> Path:
+    """True vs estimated location over time, with the engine speed and the wheel speed (as in the paper's Fig. 6)."""
+    plt = _plt()
+    tr = run.truth
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    ax = axes[0]
+    ax.step(tr.t_s, tr.location, where="post", color="k", lw=2.0, label="true location")
+    for j, (m, est) in enumerate(estimates.items()):
+        loc = np.where(est.valid, est.location, 0)
+        ax.step(est.t_s, loc + 0.08 * (j + 1), where="post", lw=1.2, label=f"estimated ({m})")
+    ax.step(tr.t_s, tr.lever, where="post", color="0.6", lw=0.8, ls=":", label="lever")
+    _loc_axis(ax, tuple(vehicle.locations))
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(f"{run.maneuver}: gear identification (cf. the paper's Fig. 6)")
+
+    ax = axes[1]
+    ax.plot(inputs.t_s, inputs.omega_e_rad_s * RAD_S_TO_RPM, lw=1.0, label="engine speed (CAN)")
+    taus = {g.location: g.tau for g in vehicle.gears}
+    lever = np.asarray(tr.lever)
+    w_ref = np.full(lever.shape, np.nan)
+    for g, tau in taus.items():
+        sel = lever == g
+        w_ref[sel] = np.asarray(tr.omega_w_rad_s)[sel] / abs(tau)
+    ax.plot(tr.t_s, w_ref * RAD_S_TO_RPM, lw=1.0, ls="--", label="wheel speed / tau(lever) (true)")
+    ax.set_ylabel("rpm")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+
+    ax = axes[2]
+    ax.plot(inputs.t_s, inputs.omega_w_rad_s * vehicle.tire_radius_m * 3.6, lw=1.0, label="wheel speed (CAN)")
+    ax.plot(tr.t_s, np.asarray(tr.v_mps) * 3.6, lw=0.8, ls="--", label="vehicle speed (true)")
+    ax.set_ylabel("km/h")
+    ax.set_xlabel("t [s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def fig7(
+    path: Path,
+    run: Any,
+    est: BatchEstimate,
+    estimator: Any,
+    window_s: tuple[float, float] | None = None,
+    title: str = "residuals, relay and signatures (cf. the paper's Fig. 7/8)",
+) -> Path:
+    """Residual norms against the two relay thresholds, the relay output (debounce input), the signatures after the
+    debounce, and the locations; ``window_s`` zooms on a time range (the paper's Fig. 8)."""
+    plt = _plt()
+    tr = run.truth
+    gears = tuple(est.gears)
+    lo, hi, td = _thresholds(estimator)
+    t = est.t_s
+    sel = np.ones(t.shape[0], dtype=bool) if window_s is None else (t >= window_s[0]) & (t <= window_s[1])
+    tsel = (tr.t_s >= t[sel][0]) & (tr.t_s <= t[sel][-1]) if sel.any() else np.ones(tr.t_s.shape[0], dtype=bool)
+    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
+    names = ["R" if g < 0 else str(g) for g in gears]
+    norms = est.residual_norms
+    ax = axes[0]
+    for j, name in enumerate(names):
+        ax.semilogy(t[sel], np.maximum(norms[sel, j], 1e-3), lw=1.0, label=f"||r~_{name}||")
+    if lo is not None:
+        ax.axhline(lo, color="g", ls="--", lw=1.0, label=f"eps_low = {lo:g}")
+    if hi is not None:
+        ax.axhline(hi, color="r", ls="--", lw=1.0, label=f"eps_high = {hi:g}")
+    ax.set_ylabel("residual norm [rad/s]")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="upper right", fontsize=7, ncol=2)
+    ax.set_title(f"{run.maneuver}: {title}")
+
+    ax = axes[1]
+    if lo is not None and hi is not None:
+        h = relay(np.nan_to_num(norms, nan=np.inf), lo, hi)
+        for j, name in enumerate(names):
+            ax.step(t[sel], h[sel, j] * 0.8 + j, where="post", lw=1.0, label=name)
+    ax.set_yticks(range(len(names)))
+    ax.set_yticklabels(names)
+    ax.set_ylabel("relay (debounce input)")
+    ax.grid(True, alpha=0.3)
+
+    ax = axes[2]
+    bits = (est.signatures[:, None] >> np.arange(len(gears))[None, :]) & 1
+    for j, _name in enumerate(names):
+        ax.step(t[sel], bits[sel, j] * 0.8 + j, where="post", lw=1.0)
+    ax.set_yticks(range(len(names)))
+    ax.set_yticklabels(names)
+    dl = f" (debounce t_delay = {1000 * td:.0f} ms)" if td is not None else ""
+    ax.set_ylabel("signature r_i" + dl, fontsize=8)
+    ax.grid(True, alpha=0.3)
+
+    ax = axes[3]
+    ax.step(tr.t_s[tsel], np.asarray(tr.location)[tsel], where="post", color="k", lw=2.0, label="true")
+    ax.step(t[sel], np.where(est.valid, est.location, 0)[sel] + 0.08, where="post", lw=1.2, label="estimated")
+    _loc_axis(ax, gears)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def transition_window(run: Any, gear: int, before_s: float = 1.5, after_s: float = 1.0) -> tuple[float, float] | None:
+    """A time window around the first true entry into ``gear`` (for the Fig. 8 zoom)."""
+    loc = np.asarray(run.truth.location)
+    k = np.flatnonzero((loc[1:] == gear) & (loc[:-1] != gear))
+    if not k.size:
+        return None
+    t = float(run.truth.t_s[k[0] + 1])
+    return (t - before_s, t + after_s)

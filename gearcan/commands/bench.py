@@ -1,0 +1,185 @@
+"""`gearcan bench`: score every estimator on the validation plant's maneuver suites (tables, JSON, Markdown, plots)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from gearcan.errors import ConfigError, GearcanError
+
+HELP = "score the estimators on simulated maneuver suites (within 250 ms, delays, wrong-gear time, ...)"
+
+PAPER_WORST_DELAY_MS = 70.0
+"""The paper's simulated worst-case delay on its Fig. 6 maneuver."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--suite", default="quick", help="quick | full | the name of one maneuver (default: quick)")
+    parser.add_argument("--seed", type=int, default=0, help="suite and plant seed (default: 0)")
+    parser.add_argument(
+        "--methods", default=None, help="comma-separated estimator names (default: every registered method)"
+    )
+    parser.add_argument("--vehicle", type=Path, default=None, help="observer vehicle YAML (default: the Opel Astra)")
+    parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the results as JSON")
+    parser.add_argument("--markdown", type=Path, default=None, metavar="FILE", help="write the tables as Markdown")
+    parser.add_argument("--plot", type=Path, default=None, metavar="DIR", help="write Fig. 6/7/8-like PNGs")
+    parser.add_argument(
+        "--robustness",
+        action="store_true",
+        help="add rows with no torque signal and with k/b of the plant scaled by 0.7 and 1.3",
+    )
+    parser.add_argument("--per-maneuver", action="store_true", help="also print the per-maneuver table")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
+
+def _methods(spec: str | None) -> list[str]:
+    from gearcan.core import registry
+
+    known = list(registry.METHODS)
+    if not spec:
+        return known
+    names = [m.strip() for m in spec.split(",") if m.strip()]
+    unknown = [m for m in names if m not in known]
+    if unknown or not names:
+        raise ConfigError("--methods", f"unknown method(s) {', '.join(unknown) or '(none)'}; known: {', '.join(known)}")
+    return names
+
+
+def _specs(suite: str, seed: int) -> list[Any]:
+    from gearcan import sim
+
+    if suite in ("quick", "full"):
+        return list(sim.suite(suite, seed=seed))
+    names = list(sim.named_maneuvers())
+    if suite not in names:
+        raise ConfigError("--suite", f"{suite!r} is not quick, full or a maneuver; maneuvers: {', '.join(names)}")
+    return [suite]
+
+
+def main(args: argparse.Namespace) -> int:
+    from gearcan import sim
+    from gearcan.bench import runner, tables
+    from gearcan.config.vehicle import DEFAULT_VEHICLE, load_vehicle
+    from gearcan.core import registry
+
+    vehicle = load_vehicle(args.vehicle or DEFAULT_VEHICLE)
+    methods = _methods(args.methods)
+    specs = _specs(args.suite, args.seed)
+
+    def make(m: str) -> Any:
+        return registry.make_estimator(m, vehicle, period_s=runner.PERIOD_S)
+
+    def progress(msg: str) -> None:
+        if not args.quiet:
+            print(f"  {msg}", file=sys.stderr, flush=True)
+
+    t0 = time.perf_counter()
+    want_plot = args.plot is not None
+    variants = [
+        runner.run_variant(
+            specs,
+            args.seed,
+            methods,
+            make,
+            sim.simulate,
+            vehicle,
+            keep=lambda run: str(run.maneuver) == "paper-launch",
+            progress=progress,
+        )
+    ]
+    if args.robustness:
+        for label, overrides in runner.ROBUSTNESS.items():
+            variants.append(
+                runner.run_variant(
+                    specs, args.seed, methods, make, sim.simulate, vehicle, overrides, label, progress=progress
+                )
+            )
+
+    # paper-launch: the paper's Fig. 6 maneuver, reported next to its 70 ms (simulated separately when not in suite)
+    launch = next((r for r in variants[0].records if r.maneuver == "paper-launch" and r.run is not None), None)
+    if launch is None and ("paper" in methods or want_plot):
+        extra = runner.run_variant(
+            ["paper-launch"], args.seed, methods, make, sim.simulate, vehicle, keep=lambda run: True
+        )
+        launch = extra.records[0]
+    extra_doc: dict[str, Any] = {"vehicle": vehicle.name, "methods_list": methods}
+    if launch is not None and "paper" in launch.metrics:
+        pm = runner.M.summarize([launch.metrics["paper"]])
+        extra_doc["paper_launch"] = {
+            "method": "paper",
+            "engagements": pm["engagements"],
+            "missed": pm["missed"],
+            "worst_delay_ms": pm["delay_ms"]["max"],
+            "paper_worst_delay_ms": PAPER_WORST_DELAY_MS,
+            "delays_ms": [
+                None if e.missed else round(1000 * e.delay_s, 1) for e in launch.metrics["paper"].engagements
+            ],
+        }
+    elapsed = time.perf_counter() - t0
+    doc = runner.bench_report(args.suite, args.seed, methods, variants, extra_doc)
+    doc["elapsed_s"] = round(elapsed, 1)
+
+    print(
+        f"gearcan bench: suite {args.suite}, seed {args.seed}, {doc['runs']} runs, {doc['engagements']} engagements, "
+        f"{doc['duration_s']:.0f} s simulated, {elapsed:.1f} s elapsed"
+    )
+    print(tables.text_table(tables.rows(doc, "methods")))
+    if args.per_maneuver:
+        print()
+        print(tables.text_table(tables.rows(doc, "per_maneuver"), "maneuver"))
+    if args.robustness:
+        print()
+        print(tables.text_table(tables.rows(doc, "robustness"), "variant"))
+    pl = doc.get("paper_launch")
+    if pl:
+        worst = "-" if pl["worst_delay_ms"] is None else f"{pl['worst_delay_ms']:.0f} ms"
+        print(
+            f"\npaper-launch, paper method: worst delay {worst} (the paper: {PAPER_WORST_DELAY_MS:.0f} ms), "
+            f"{pl['missed']} of {pl['engagements']} engagements missed"
+        )
+
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    if args.markdown is not None:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        command = (
+            "gearcan bench " + " ".join(shlex.quote(a) for a in sys.argv[2:])
+            if sys.argv[1:2] == ["bench"]
+            else (f"gearcan bench --suite {args.suite} --seed {args.seed}")
+        )
+        args.markdown.write_text(tables.markdown_report(doc, command))
+    if want_plot:
+        if launch is None or launch.run is None:
+            raise GearcanError("--plot: no paper-launch run to plot")
+        _plots(args.plot, launch, methods, make, vehicle)
+    return 0
+
+
+def _plots(out_dir: Path, launch: Any, methods: list[str], make: Any, vehicle: Any) -> None:
+    from gearcan.bench import plots
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = [plots.fig6(out_dir / "paper-launch-fig6.png", launch.run, launch.inputs, launch.estimates, vehicle)]
+    method = "paper" if "paper" in launch.estimates else methods[0]
+    est = launch.estimates[method]
+    paths.append(plots.fig7(out_dir / "paper-launch-fig7.png", launch.run, est, make(method)))
+    window = plots.transition_window(launch.run, 3)
+    if window is not None:
+        paths.append(
+            plots.fig7(
+                out_dir / "paper-launch-fig8.png",
+                launch.run,
+                est,
+                make(method),
+                window,
+                "transition from 2nd to 3rd (cf. the paper's Fig. 8)",
+            )
+        )
+    for p in paths:
+        print(f"wrote {p}")

@@ -1,0 +1,17 @@
+"""`gearcan demo`: not implemented yet."""
+
+from __future__ import annotations
+
+import argparse
+
+from gearcan.errors import GearcanError
+
+HELP = "(demo: not implemented yet)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    pass
+
+
+def main(args: argparse.Namespace) -> int:
+    raise GearcanError("demo is not implemented yet")

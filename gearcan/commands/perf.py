@@ -1,0 +1,17 @@
+"""`gearcan perf`: not implemented yet."""
+
+from __future__ import annotations
+
+import argparse
+
+from gearcan.errors import GearcanError
+
+HELP = "(perf: not implemented yet)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    pass
+
+
+def main(args: argparse.Namespace) -> int:
+    raise GearcanError("perf is not implemented yet")

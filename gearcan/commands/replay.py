@@ -1,0 +1,94 @@
+"""`gearcan replay`: play a recording onto a CAN bus with its original timing (canplayer-like, python-can bus options)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+HELP = "play a CAN log onto a bus with its recorded timing (like canplayer)"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from can.cli import add_bus_arguments
+
+    parser.add_argument("log", metavar="LOG", help="recording: .log (candump -l), .asc, .blf, .trc, .csv, .mf4, .gz")
+    parser.add_argument("--speed", type=float, default=1.0, metavar="X", help="play X times faster (default 1)")
+    parser.add_argument(
+        "--loop",
+        nargs="?",
+        type=int,
+        const=0,
+        default=1,
+        metavar="N",
+        help="play N times (--loop alone: until interrupted)",
+    )
+    parser.add_argument(
+        "--only-inputs",
+        action="store_true",
+        help="send only the frames that carry gearcan's inputs (needs --config)",
+    )
+    parser.add_argument("--config", metavar="CFG", help="gearcan config: its bus when no -i is given; --only-inputs")
+    parser.add_argument(
+        "--ignore-timestamps",
+        dest="timestamps",
+        action="store_false",
+        help="send back to back, --gap apart, instead of at the recorded times",
+    )
+    parser.add_argument("-g", "--gap", type=float, default=0.0001, metavar="S", help="minimum gap between frames [s]")
+    parser.add_argument("-s", "--skip", type=float, default=86400.0, metavar="S", help="shorten pauses longer than S")
+    parser.add_argument("--error-frames", action="store_true", help="also send the log's error frames")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="print each frame sent")
+    add_bus_arguments(parser, group_title="bus arguments (as can.player)")
+
+
+def main(args: argparse.Namespace) -> int:
+    from gearcan.errors import GearcanError
+    from gearcan.tools.busopts import open_bus
+    from gearcan.tools.replay import read_log, replay
+
+    if args.speed <= 0:
+        raise GearcanError("--speed must be > 0")
+    config = None
+    if args.config:
+        from gearcan.tools.logdecode import load_service_config
+
+        config = load_service_config(args.config)
+    only_ids = None
+    if args.only_inputs:
+        if config is None:
+            raise GearcanError("--only-inputs needs --config CFG (the frames gearcan reads come from its signal map)")
+        from gearcan.tools.logdecode import input_frame_ids
+
+        only_ids = input_frame_ids(config)
+    messages = read_log(args.log)
+    loops = None if args.loop == 0 else args.loop
+    on_sent = (lambda m: print(m)) if args.verbose else None
+    with open_bus(args, config) as bus:
+        print(
+            f"replaying {len(messages)} frames from {args.log} at {args.speed:g}x"
+            + (" (looping)" if loops is None else f" x{loops}" if loops > 1 else ""),
+            file=sys.stderr,
+        )
+        try:
+            stats = replay(
+                messages,
+                bus,
+                speed=args.speed,
+                loops=loops,
+                only_ids=only_ids,
+                error_frames=args.error_frames,
+                timestamps=args.timestamps,
+                gap_s=args.gap,
+                skip_s=args.skip,
+                on_sent=on_sent,
+            )
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            return 130
+    lat = stats.lateness_percentiles_ms()
+    timing = f", schedule error median {lat['median']:.3f} ms, p99 {lat['p99']:.3f} ms" if lat else ""
+    print(
+        f"sent {stats.sent} frames in {stats.wall_s:.2f} s ({stats.skipped} skipped, {stats.failed} failed){timing}",
+        file=sys.stderr,
+    )
+    return 0 if stats.failed == 0 else 1

@@ -1,0 +1,592 @@
+"""The gateway's YAML configuration (``gearcan run --config FILE``): schema, frozen dataclasses, validation.
+
+Everything is checked before the service starts. A wrong key, type or value raises :class:`ConfigError` whose one
+line names the file, the key path, the value and what was expected, e.g.
+``gearcan.yaml: signals.engine_speed.unit: 'rpmm' is not one of rpm, rad_s``.
+Relative paths are resolved against the folder of the config file. Schema: see ``docs/gateway.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from gearcan.errors import ConfigError
+
+_REQUIRED = object()
+
+# --- small key-path validation helpers (self-contained; gearcan.config.validate may supersede them) -------------
+
+
+def _describe(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+class _Node:
+    """A mapping being validated: every read names its key path; ``done()`` rejects keys nobody read."""
+
+    def __init__(self, data: Any, path: str, source: str) -> None:
+        if not isinstance(data, Mapping):
+            raise ConfigError(path or "(top level)", f"{_describe(data)} is not a mapping", source)
+        for key in data:
+            if not isinstance(key, str):
+                raise ConfigError(path or "(top level)", f"key {_describe(key)} is not a string", source)
+        self.data = data
+        self.path = path
+        self.source = source
+        self._used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}" if self.path else name
+
+    def error(self, name: str, message: str) -> ConfigError:
+        return ConfigError(self.key(name), message, self.source)
+
+    def has(self, name: str) -> bool:
+        return name in self.data and self.data[name] is not None
+
+    def raw(self, name: str, default: Any = _REQUIRED) -> Any:
+        self._used.add(name)
+        if name not in self.data or self.data[name] is None:
+            if default is _REQUIRED:
+                raise self.error(name, "is required")
+            return default
+        return self.data[name]
+
+    def str(self, name: str, default: Any = _REQUIRED, choices: tuple[str, ...] | None = None) -> Any:
+        value = self.raw(name, default)
+        if value is default and default is not _REQUIRED:
+            return value
+        if not isinstance(value, str):
+            raise self.error(name, f"{_describe(value)} is not a string")
+        if choices is not None and value not in choices:
+            raise self.error(name, f"{_describe(value)} is not one of {', '.join(choices)}")
+        return value
+
+    def bool(self, name: str, default: Any = _REQUIRED) -> Any:
+        value = self.raw(name, default)
+        if value is default and default is not _REQUIRED:
+            return value
+        if not isinstance(value, bool):
+            raise self.error(name, f"{_describe(value)} is not true or false")
+        return value
+
+    def int(self, name: str, default: Any = _REQUIRED, lo: int | None = None, hi: int | None = None) -> Any:
+        value = self.raw(name, default)
+        if value is default and default is not _REQUIRED:
+            return value
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, f"{_describe(value)} is not an integer")
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise self.error(name, f"{value} is not in [{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]")
+        return value
+
+    def float(
+        self, name: str, default: Any = _REQUIRED, lo: float | None = None, hi: float | None = None, lo_open=False
+    ) -> Any:
+        value = self.raw(name, default)
+        if value is default and default is not _REQUIRED:
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise self.error(name, f"{_describe(value)} is not a finite number")
+        if lo is not None and (value <= lo if lo_open else value < lo):
+            raise self.error(name, f"{value} is not {'>' if lo_open else '>='} {lo}")
+        if hi is not None and value > hi:
+            raise self.error(name, f"{value} is not <= {hi}")
+        return float(value)
+
+    def node(self, name: str, required: bool = False) -> _Node | None:
+        value = self.raw(name, _REQUIRED if required else None)
+        if value is None:
+            return None
+        return _Node(value, self.key(name), self.source)
+
+    def list(self, name: str, default: Any = _REQUIRED) -> Any:
+        value = self.raw(name, default)
+        if value is default and default is not _REQUIRED:
+            return value
+        if not isinstance(value, list):
+            raise self.error(name, f"{_describe(value)} is not a list")
+        return value
+
+    def done(self) -> None:
+        unknown = [k for k in self.data if k not in self._used]
+        if unknown:
+            raise self.error(unknown[0], f"unknown key (expected one of: {', '.join(sorted(self._used))})")
+
+
+# --- the schema --------------------------------------------------------------------------------------------------
+
+INPUT_NAMES: tuple[str, ...] = (
+    "engine_speed",
+    "wheel_speed",
+    "engine_torque",
+    "clutch",
+    "brake",
+    "wheel_direction",
+    "reverse_light",
+    "reference_gear",
+)
+"""Input names in the order of the output frame's ``TimedOutInputs`` bits."""
+
+UNITS: dict[str, tuple[str, ...]] = {
+    "engine_speed": ("rpm", "rad_s"),
+    "wheel_speed": ("kmh", "mps", "wheel_rpm", "rad_s"),
+    "engine_torque": ("Nm", "percent"),
+}
+"""Allowed units per continuous input (converted to rad/s and Nm; kmh/mps use the vehicle's tire radius)."""
+
+WHEEL_POSITIONS = ("FL", "FR", "RL", "RR")
+COMBINE_MODES = ("driven_axle", "mean", "single")
+BYTE_ORDERS = ("little_endian", "big_endian")
+LOG_LEVELS = ("debug", "info", "warning", "error")
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """python-can arguments; the bus is created with ``ignore_config=True`` (no can.rc files, no CAN_* variables)."""
+
+    interface: str
+    channel: str | int | None
+    bitrate: int | None = None
+    fd: bool = False
+    receive_own_messages: bool = False
+    kernel_filters: bool = True
+    """Open the bus with receive filters for the subscribed IDs only."""
+    extra: tuple[tuple[str, Any], ...] = ()
+    """Further backend keyword arguments (``bus.kwargs``), passed verbatim."""
+
+    def kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for ``can.Bus`` (without filters)."""
+        out: dict[str, Any] = {"interface": self.interface, "channel": self.channel}
+        if self.bitrate is not None:
+            out["bitrate"] = self.bitrate
+        if self.fd:
+            out["fd"] = True
+        if self.receive_own_messages:
+            out["receive_own_messages"] = True
+        out.update(dict(self.extra))
+        return out
+
+
+@dataclass(frozen=True)
+class UserSignal:
+    """A signal the DBC lacks, defined in the config (added to the message with ``frame_id``, or a new message)."""
+
+    name: str
+    frame_id: int
+    start_bit: int
+    """DBC start bit (byte * 8 + bit; for big endian the MSB's position in DBC numbering)."""
+    length: int
+    byte_order: str = "little_endian"
+    signed: bool = False
+    scale: float = 1.0
+    offset: float = 0.0
+    unit: str | None = None
+    extended_id: bool = False
+    message: str | None = None
+    """Name for a new message (default ``USER_<id>``) when ``frame_id`` is not in the DBC files."""
+    dlc: int = 8
+    cycle_time_ms: int | None = None
+
+
+@dataclass(frozen=True)
+class SignalRef:
+    """``Message.Signal`` (or a bare signal name, resolved when unique over all loaded messages)."""
+
+    message: str | None
+    signal: str
+
+    @classmethod
+    def parse(cls, text: str) -> SignalRef:
+        if "." in text:
+            msg, _, sig = text.rpartition(".")
+            return cls(msg or None, sig)
+        return cls(None, text)
+
+    def __str__(self) -> str:
+        return f"{self.message}.{self.signal}" if self.message else self.signal
+
+
+@dataclass(frozen=True)
+class InputConfig:
+    """One entry of the signal map. Which fields apply depends on ``name`` (see ``docs/gateway.md``)."""
+
+    name: str
+    signals: tuple[tuple[str, SignalRef], ...]
+    """(role, signal) pairs: ('value', ref) for single-signal inputs; wheel positions for ``wheel_speed``."""
+    unit: str | None = None
+    scale: float | None = None
+    """Override of the DBC scale: physical = raw * scale + offset (both default to the DBC's)."""
+    offset: float | None = None
+    minimum: float | None = None
+    """Plausibility limits in the configured unit (defaults per input, see ``DEFAULT_LIMITS_SI``)."""
+    maximum: float | None = None
+    timeout_ms: float | None = None
+    """None: ``timeout_factor`` x the message's GenMsgCycleTime."""
+    required: bool | None = False
+    """Timed out -> status input timeout; optional inputs timed out -> degraded. None (torque): as the estimator needs."""
+    invalid_raw: tuple[int, ...] = ()
+    """Raw values the ECU sends for 'signal not available' (dropped and counted as flagged invalid)."""
+    valid: SignalRef | None = None
+    """A qualifier bit in the same message (e.g. EngineTorqueValid); the value is used only when it reads 1."""
+    faults: tuple[tuple[str, SignalRef], ...] = ()
+    """Per-wheel fault bits (wheel_speed); a set bit drops the whole wheel speed update."""
+    combine: str = "single"
+    driven_axle: str = "front"
+    reference_Nm: float | None = None
+    """Torque that 100 % means (unit percent)."""
+    values: tuple[tuple[int, float], ...] = ()
+    """Raw value -> meaning for discrete inputs: clutch (1 pressed / 0 released), wheel_direction (1, -1, 0),
+    reverse_light (1 / 0), reference_gear (location code)."""
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    method: str
+    tuning: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class OutputConfig:
+    dbc: Path
+    message: str = "GearEstimate"
+    frame_id: int | None = None
+    """Override of the DBC's frame ID."""
+    period_ms: float | None = None
+    """None: the message's GenMsgCycleTime."""
+    data_id: int | None = None
+    """E2E P01 data ID (16 bit); None: the frame ID's low 16 bits."""
+
+
+@dataclass(frozen=True)
+class LoggingConfig:
+    level: str = "info"
+    stats_interval_s: float = 60.0
+    bad_input_interval_s: float = 10.0
+    """At most one 'bad input' log line per this many seconds."""
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    queue_size: int = 4096
+    timeout_factor: float = 3.0
+    reconnect_min_s: float = 0.1
+    reconnect_max_s: float = 5.0
+    status_interval_s: float = 1.0
+    """STATUS= update period for systemd."""
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    source: Path
+    bus: BusConfig
+    dbc_files: tuple[Path, ...]
+    user_signals: tuple[UserSignal, ...]
+    vehicle: Path
+    signals: Mapping[str, InputConfig]
+    estimator: EstimatorConfig
+    output: OutputConfig
+    logging: LoggingConfig = LoggingConfig()
+    runtime: RuntimeConfig = RuntimeConfig()
+
+
+# --- parsing -------------------------------------------------------------------------------------------------------
+
+
+def _path(node: _Node, name: str, base: Path, must_exist: bool = True) -> Path:
+    text = node.str(name)
+    p = Path(text).expanduser()
+    if not p.is_absolute():
+        p = base / p
+    if must_exist and not p.is_file():
+        raise node.error(name, f"{_describe(text)} is not a readable file ({p})")
+    return p
+
+
+def _ref(node: _Node, name: str, default: Any = _REQUIRED) -> Any:
+    text = node.str(name, default)
+    if text is default and default is not _REQUIRED:
+        return text
+    if not text or text.startswith(".") or text.endswith("."):
+        raise node.error(name, f"{_describe(text)} is not a signal reference 'Message.Signal'")
+    return SignalRef.parse(text)
+
+
+def _parse_bus(node: _Node) -> BusConfig:
+    channel = node.raw("channel", None)
+    if channel is not None and (isinstance(channel, bool) or not isinstance(channel, (str, int))):
+        raise node.error("channel", f"{_describe(channel)} is not a string or integer")
+    extra_node = node.node("kwargs")
+    extra: tuple[tuple[str, Any], ...] = ()
+    if extra_node is not None:
+        for reserved in ("interface", "channel", "can_filters"):
+            if reserved in extra_node.data:
+                raise extra_node.error(reserved, "is set by gearcan; use bus.interface/bus.channel")
+        extra = tuple(sorted(extra_node.data.items()))
+    cfg = BusConfig(
+        interface=node.str("interface"),
+        channel=channel,
+        bitrate=node.int("bitrate", None, lo=1000, hi=20_000_000),
+        fd=node.bool("fd", False),
+        receive_own_messages=node.bool("receive_own_messages", False),
+        kernel_filters=node.bool("kernel_filters", True),
+        extra=extra,
+    )
+    node.done()
+    return cfg
+
+
+def _parse_user_signal(node: _Node) -> UserSignal:
+    has_start = node.has("start_bit")
+    has_byte = node.has("byte") or node.has("bit")
+    if has_start == has_byte:
+        raise node.error("start_bit", "give either start_bit or byte + bit")
+    if has_start:
+        start = node.int("start_bit", lo=0, hi=511)
+    else:
+        start = node.int("byte", lo=0, hi=63) * 8 + node.int("bit", lo=0, hi=7)
+    extended = node.bool("extended_id", False)
+    sig = UserSignal(
+        name=node.str("name"),
+        frame_id=node.int("frame_id", lo=0, hi=0x1FFFFFFF if extended else 0x7FF),
+        start_bit=start,
+        length=node.int("length", lo=1, hi=64),
+        byte_order=node.str("byte_order", "little_endian", BYTE_ORDERS),
+        signed=node.bool("signed", False),
+        scale=node.float("scale", 1.0),
+        offset=node.float("offset", 0.0),
+        unit=node.str("unit", None),
+        extended_id=extended,
+        message=node.str("message", None),
+        dlc=node.int("dlc", 8, lo=1, hi=64),
+        cycle_time_ms=node.int("cycle_time_ms", None, lo=1, hi=100_000),
+    )
+    if sig.scale == 0:
+        raise node.error("scale", "0 is not a valid scale (must be != 0)")
+    node.done()
+    return sig
+
+
+def _parse_values(node: _Node, name: str, default: dict[int, float], allowed: tuple[float, ...] | None) -> Any:
+    sub = node.node(name)
+    if sub is None:
+        return tuple(sorted(default.items()))
+    out: dict[int, float] = {}
+    for key, value in sub.data.items():
+        sub._used.add(key)
+        try:
+            raw = int(key, 0)
+        except ValueError:
+            raise sub.error(key, f"{_describe(key)} is not an integer raw value") from None
+        if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+            raise sub.error(key, f"{_describe(value)} is not a value")
+        out[raw] = value  # type: ignore[assignment]
+    result: dict[int, float] = {}
+    for raw, value in out.items():
+        if allowed is None:  # locations
+            try:
+                from gearcan.core.types import parse_location
+
+                result[raw] = float(parse_location(str(value)))
+            except ValueError:
+                raise sub.error(str(raw), f"{_describe(value)} is not a location (N, R, 1..8)") from None
+        else:
+            if value not in allowed:
+                raise sub.error(str(raw), f"{_describe(value)} is not one of {', '.join(map(str, allowed))}")
+            result[raw] = float(value)
+    return tuple(sorted(result.items()))
+
+
+def _parse_input(node: _Node, name: str) -> InputConfig:
+    kw: dict[str, Any] = {"name": name}
+    if name == "wheel_speed":
+        combine = node.str("combine", "driven_axle", COMBINE_MODES)
+        sigs = node.node("signals", required=True)
+        assert sigs is not None
+        pairs = []
+        for pos in WHEEL_POSITIONS:
+            ref = _ref(sigs, pos, None)
+            if ref is not None:
+                pairs.append((pos, ref))
+        if sigs.has("wheel"):
+            pairs.append(("wheel", _ref(sigs, "wheel")))
+        sigs.done()
+        if not pairs:
+            raise node.error("signals", "needs at least one of FL, FR, RL, RR (or wheel)")
+        axle = node.str("driven_axle", "front", ("front", "rear"))
+        if combine == "single" and len(pairs) != 1:
+            raise node.error("combine", f"'single' needs exactly one signal, got {len(pairs)}")
+        if combine == "driven_axle":
+            want = ("FL", "FR") if axle == "front" else ("RL", "RR")
+            have = {p for p, _ in pairs}
+            if not set(want) <= have:
+                raise node.error("signals", f"combine 'driven_axle' ({axle}) needs {' and '.join(want)}")
+        kw.update(signals=tuple(pairs), combine=combine, driven_axle=axle)
+        faults = node.node("faults")
+        if faults is not None:
+            fpairs = [(pos, _ref(faults, pos)) for pos in WHEEL_POSITIONS if faults.has(pos)]
+            faults.done()
+            kw["faults"] = tuple(fpairs)
+    else:
+        kw["signals"] = (("value", _ref(node, "signal")),)
+    if name in UNITS:
+        kw["unit"] = node.str("unit", None, UNITS[name])
+        kw["scale"] = node.float("scale", None)
+        kw["offset"] = node.float("offset", None)
+        if kw["scale"] == 0:
+            raise node.error("scale", "0 is not a valid scale (must be != 0)")
+        kw["minimum"] = node.float("min", None)
+        kw["maximum"] = node.float("max", None)
+        if kw["minimum"] is not None and kw["maximum"] is not None and kw["minimum"] >= kw["maximum"]:
+            raise node.error("max", f"{kw['maximum']} is not > min ({kw['minimum']})")
+    if name == "engine_torque":
+        kw["reference_Nm"] = node.float("reference_Nm", None, lo=0, lo_open=True)
+        if kw["unit"] == "percent" and kw["reference_Nm"] is None:
+            raise node.error("reference_Nm", "is required when unit is percent")
+    if name == "brake":
+        kw["unit"] = node.str("unit", None)
+    if name in ("engine_speed", "engine_torque", "brake"):
+        kw["valid"] = _ref(node, "valid", None)
+    kw["timeout_ms"] = node.float("timeout_ms", None, lo=0, lo_open=True)
+    # engine_torque: None = required exactly when the estimator needs torque
+    kw["required"] = node.bool("required", True if name in ("engine_speed", "wheel_speed") else None)
+    if name in ("engine_speed", "wheel_speed"):
+        if not kw["required"]:
+            raise node.error("required", "false: engine_speed and wheel_speed are always required")
+    invalid = node.list("invalid_raw", [])
+    for i, v in enumerate(invalid):
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise node.error(f"invalid_raw[{i}]", f"{_describe(v)} is not an integer")
+    kw["invalid_raw"] = tuple(invalid)
+    if name == "clutch":
+        kw["values"] = _parse_values(node, "values", {1: 1.0, 0: 0.0}, (0, 1))
+    elif name == "wheel_direction":
+        kw["values"] = _parse_values(node, "values", {0: 0.0, 1: 1.0, 2: -1.0}, (-1, 0, 1))
+    elif name == "reverse_light":
+        kw["values"] = _parse_values(node, "values", {0: 0.0, 1: 1.0}, (0, 1))
+    elif name == "reference_gear":
+        kw["values"] = _parse_values(node, "values", {}, None)
+    node.done()
+    return InputConfig(**kw)
+
+
+def parse_service_config(data: Any, source: Path) -> ServiceConfig:
+    """Validate a parsed YAML document (``source`` names the file in errors and anchors relative paths)."""
+    src = source.name
+    base = source.parent
+    root = _Node(data, "", src)
+    bus_node = root.node("bus", required=True)
+    assert bus_node is not None
+    bus = _parse_bus(bus_node)
+
+    dbc_raw = root.raw("dbc")
+    if isinstance(dbc_raw, str):
+        dbc_raw = [dbc_raw]
+    if not isinstance(dbc_raw, list) or not dbc_raw:
+        raise root.error("dbc", f"{_describe(dbc_raw)} is not a file name or a non-empty list of file names")
+    dbc_files = []
+    for i, item in enumerate(dbc_raw):
+        holder = _Node({f"dbc[{i}]": item}, "", src)
+        dbc_files.append(_path(holder, f"dbc[{i}]", base))
+
+    user_signals = []
+    for i, item in enumerate(root.list("user_signals", [])):
+        user_signals.append(_parse_user_signal(_Node(item, f"user_signals[{i}]", src)))
+    names = [s.name for s in user_signals]
+    for i, n in enumerate(names):
+        if names.index(n) != i:
+            raise ConfigError(f"user_signals[{i}].name", f"{n!r} is defined twice", src)
+
+    vehicle = _path(root, "vehicle", base)
+
+    sig_node = root.node("signals", required=True)
+    assert sig_node is not None
+    signals: dict[str, InputConfig] = {}
+    for name in INPUT_NAMES:
+        sub = sig_node.node(name, required=name in ("engine_speed", "wheel_speed"))
+        if sub is not None:
+            signals[name] = _parse_input(sub, name)
+    sig_node.done()
+
+    est_node = root.node("estimator")
+    if est_node is None:
+        estimator = EstimatorConfig(method="default")
+    else:
+        tuning = est_node.node("tuning")
+        estimator = EstimatorConfig(
+            method=est_node.str("method", "default"), tuning=dict(tuning.data) if tuning is not None else {}
+        )
+        if tuning is not None:
+            tuning._used.update(tuning.data)
+        est_node.done()
+
+    out_node = root.node("output", required=True)
+    assert out_node is not None
+    output = OutputConfig(
+        dbc=_path(out_node, "dbc", base),
+        message=out_node.str("message", "GearEstimate"),
+        frame_id=out_node.int("id", None, lo=0, hi=0x1FFFFFFF),
+        period_ms=out_node.float("period_ms", None, lo=1.0, hi=1000.0),
+        data_id=out_node.int("data_id", None, lo=0, hi=0xFFFF),
+    )
+    out_node.done()
+
+    log_node = root.node("logging")
+    logging_cfg = LoggingConfig()
+    if log_node is not None:
+        logging_cfg = LoggingConfig(
+            level=log_node.str("level", "info", LOG_LEVELS),
+            stats_interval_s=log_node.float("stats_interval_s", 60.0, lo=0.1),
+            bad_input_interval_s=log_node.float("bad_input_interval_s", 10.0, lo=0.1),
+        )
+        log_node.done()
+
+    rt_node = root.node("runtime")
+    runtime = RuntimeConfig()
+    if rt_node is not None:
+        runtime = RuntimeConfig(
+            queue_size=rt_node.int("queue_size", 4096, lo=16, hi=1_000_000),
+            timeout_factor=rt_node.float("timeout_factor", 3.0, lo=1.0, hi=100.0),
+            reconnect_min_s=rt_node.float("reconnect_min_s", 0.1, lo=0.001, hi=60.0),
+            reconnect_max_s=rt_node.float("reconnect_max_s", 5.0, lo=0.001, hi=600.0),
+            status_interval_s=rt_node.float("status_interval_s", 1.0, lo=0.05, hi=60.0),
+        )
+        if runtime.reconnect_max_s < runtime.reconnect_min_s:
+            raise rt_node.error("reconnect_max_s", f"{runtime.reconnect_max_s} is not >= reconnect_min_s")
+        rt_node.done()
+    root.done()
+    return ServiceConfig(
+        source=source,
+        bus=bus,
+        dbc_files=tuple(dbc_files),
+        user_signals=tuple(user_signals),
+        vehicle=vehicle,
+        signals=signals,
+        estimator=estimator,
+        output=output,
+        logging=logging_cfg,
+        runtime=runtime,
+    )
+
+
+def load_service_config(path: str | Path) -> ServiceConfig:
+    """Read and validate a gateway config file (does not open DBCs or the bus; see ``gearcan.service.build``)."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError("", f"cannot read config: {exc.strerror or exc}", str(p)) from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ConfigError("", f"not valid YAML{where}: {getattr(exc, 'problem', exc)}", p.name) from None
+    return parse_service_config(data, p.resolve())

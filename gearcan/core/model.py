@@ -1,0 +1,92 @@
+"""The reduced-order driveline model H_m (paper section 3): continuous matrices per location, ZOH discretisation.
+
+Derivation (checked against eq. (6) as printed). A shaft of stiffness k_i and damping b_i, referred to the crank,
+joins the crank (speed omega_e) to the wheel (speed omega_w = tau_i * omega_e when rigid). With alpha the torsion
+angle at the crank side:
+
+    d(alpha)/dt = omega_e - omega_w / tau_i
+    T_s         = k_i * alpha + b_i * (omega_e - omega_w / tau_i)          (transmitted torque at the crank)
+    j_e d(omega_e)/dt = T_e - b_e * omega_e - T_s
+    j_w d(omega_w)/dt = T_s / tau_i - b_w * omega_w - T_w     (power balance: T_s omega_e = T_wheel omega_w)
+
+so row 3 of A_i is (k_i/(tau_i j_w), b_i/(tau_i j_w), -(b_w + b_i/tau_i**2)/j_w). The printed (3,3) entry,
+-(b_w + b_i/tau_i)/j_w, is a misprint: with a typical car it gives an open-loop pole near +15 1/s in every gear (an
+unstable, active driveline), whereas tau_i**2 makes the model passive (the stored energy
+E = j_e omega_e^2/2 + j_w omega_w^2/2 + k_i alpha^2/2 only decreases without inputs) with the rigid-body pole at about
+-(b_e + b_w tau_i^2)/(j_e + j_w tau_i^2). We use tau_i**2; ``A_gear_as_printed`` keeps the printed form for the
+tests that show the difference.
+
+Location N, eq. (5): j_e d(omega_e)/dt = -b_e omega_e + T_e - T_c (T_c = 0 open, mu_d P_c slipping).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import cont2discrete
+
+from .types import FloatArray
+from .vehicle import GearParams, Vehicle
+
+C: FloatArray = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+"""Output matrix C_i of eq. (6): y = (omega_e, omega_w), the same in every gear."""
+
+
+def A_gear(vehicle: Vehicle, gear: GearParams) -> FloatArray:
+    """A_i of eq. (6), corrected (3,3) entry -(b_w + b_i/tau_i^2)/j_w; state (alpha, omega_e, omega_w)."""
+    je, jw, be, bw = vehicle.j_e_kgm2, vehicle.j_w_kgm2, vehicle.b_e_Nms_rad, vehicle.b_w_Nms_rad
+    k, b, tau = gear.k_Nm_rad, gear.b_Nms_rad, gear.tau
+    return np.array(
+        [
+            [0.0, 1.0, -1.0 / tau],
+            [-k / je, -(be + b) / je, b / (tau * je)],
+            [k / (tau * jw), b / (tau * jw), -(bw + b / tau**2) / jw],
+        ]
+    )
+
+
+def A_gear_as_printed(vehicle: Vehicle, gear: GearParams) -> FloatArray:
+    """A_i exactly as eq. (6) is printed, with -(b_w + b_i/tau_i)/j_w at (3,3). Not used by the observer."""
+    A = A_gear(vehicle, gear)
+    A[2, 2] = -(vehicle.b_w_Nms_rad + gear.b_Nms_rad / gear.tau) / vehicle.j_w_kgm2
+    return A
+
+
+def B_gear(vehicle: Vehicle) -> FloatArray:
+    """B_i of eq. (6) for u = (T_e, T_w): T_e accelerates the crank, the wheel torque T_w brakes the wheel."""
+    return np.array([[0.0, 0.0], [1.0 / vehicle.j_e_kgm2, 0.0], [0.0, -1.0 / vehicle.j_w_kgm2]])
+
+
+def neutral_dynamics(vehicle: Vehicle) -> tuple[float, float]:
+    """Eq. (5) as (a, b) of d(omega_e)/dt = a * omega_e + b * (T_e - T_c)."""
+    return -vehicle.b_e_Nms_rad / vehicle.j_e_kgm2, 1.0 / vehicle.j_e_kgm2
+
+
+def stored_energy_J(vehicle: Vehicle, gear: GearParams, x: FloatArray) -> float:
+    """E(x) = j_e omega_e^2/2 + j_w omega_w^2/2 + k_i alpha^2/2 for x = (alpha, omega_e, omega_w)."""
+    alpha, we, ww = float(x[0]), float(x[1]), float(x[2])
+    return 0.5 * (vehicle.j_e_kgm2 * we**2 + vehicle.j_w_kgm2 * ww**2 + gear.k_Nm_rad * alpha**2)
+
+
+def augmented(vehicle: Vehicle, gear: GearParams) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(A_a, B_a, C_a) with the unknown wheel torque as a fourth, constant state: x_a = (alpha, omega_e, omega_w, T_w).
+
+    d(T_w)/dt = 0 models T_w (road load, slope, brakes) as piecewise constant; the observer then estimates it
+    instead of treating it as a known input. The only known input left is u = T_e.
+    """
+    A = A_gear(vehicle, gear)
+    B = B_gear(vehicle)
+    A_a = np.zeros((4, 4))
+    A_a[:3, :3] = A
+    A_a[:3, 3] = B[:, 1]
+    B_a = np.zeros((4, 1))
+    B_a[:3, 0] = B[:, 0]
+    C_a = np.zeros((2, 4))
+    C_a[:, :3] = C
+    return A_a, B_a, C_a
+
+
+def discretise(A: FloatArray, B: FloatArray, period_s: float) -> tuple[FloatArray, FloatArray]:
+    """Exact zero-order-hold discretisation: A_d = exp(A T), B_d = int_0^T exp(A s) ds B (scipy cont2discrete)."""
+    n = A.shape[0]
+    Ad, Bd, _, _, _ = cont2discrete((A, B, np.eye(n), np.zeros((n, B.shape[1]))), period_s, method="zoh")
+    return np.asarray(Ad, dtype=np.float64), np.asarray(Bd, dtype=np.float64)

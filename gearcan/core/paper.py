@@ -1,0 +1,144 @@
+"""The paper's location observer O (Balluchi et al. 2005, Fig. 4): residual bank -> relay+debounce -> NOR -> D_O.
+
+Faithful to sections 2 and 4: one Luenberger residual generator per gear (eq. (2)), a passive-hysteresis relay with
+debouncing per residual (Fig. 8), r_N = NOR(r_1..r_R), and the identification logic of ``identification``.
+Choices the paper leaves open are documented where they are made: the unknown wheel torque is a constant augmented
+state (``residuals``), the residual scaling is crank-equivalent (``residuals``), the D_O table (``identification``)
+and the input gate (``gate``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .decision import HysteresisDebounce
+from .gate import GateLimits, SampleGate, gate_batch
+from .identification import IdentificationLogic
+from .residuals import ResidualBank
+from .types import BatchEstimate, Estimate, Inputs, N, Validity
+from .vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class PaperTuning:
+    """Tuning of the paper observer. Defaults chosen on the validation plant (see README, ``gearcan bench``).
+
+    ``poles_rad_s``: continuous-time observer poles s_j (discrete poles exp(s_j T)); about 40-90 ms time constants:
+    fast enough to settle well inside 250 ms, slow enough not to amplify the 0.25 rpm / 0.01 km/h quantisation.
+    ``eps_low_rad_s`` / ``eps_high_rad_s``: relay thresholds on ||r~_i|| (rad/s of crank speed).
+    ``t_delay_s``: the debounce time. ``warmup_s``: output INITIALISING after a restart.
+    """
+
+    poles_rad_s: tuple[float, ...] = (-12.0, -16.0, -20.0, -24.0)
+    eps_low_rad_s: float = 1.5
+    eps_high_rad_s: float = 3.0
+    t_delay_s: float = 0.036
+    warmup_s: float = 0.120
+    limits: GateLimits = GateLimits()
+
+
+class PaperObserver:
+    """The paper's hybrid location observer, streaming (``step``) and batch (``run``)."""
+
+    name = "paper"
+    requires_torque = True
+
+    def __init__(self, vehicle: Vehicle, tuning: PaperTuning | None = None, period_s: float = 0.012) -> None:
+        self.vehicle = vehicle
+        self.tuning = tuning or PaperTuning()
+        self.period_s = float(period_s)
+        self.gears = vehicle.locations
+        t = self.tuning
+        self.bank = ResidualBank(vehicle, self.period_s, tuple(t.poles_rad_s))
+        self.debounce_samples = int(round(t.t_delay_s / self.period_s))
+        self.warmup_samples = int(math.ceil(t.warmup_s / self.period_s - 1e-9))
+        self.decision = HysteresisDebounce(len(self.gears), t.eps_low_rad_s, t.eps_high_rad_s, self.debounce_samples)
+        self.logic = IdentificationLogic(self.gears)
+        self.gate = SampleGate(t.limits, require_torque=self.requires_torque)
+        self._nan_norms = (math.nan,) * len(self.gears)
+        self._warm = 0
+
+    def reset(self) -> None:
+        self.gate.reset()
+        self.decision.reset()
+        self.logic.reset()
+        self._warm = 0
+
+    def step(
+        self,
+        t_s: float,
+        omega_e_rad_s: float,
+        omega_w_rad_s: float,
+        T_e_Nm: float = math.nan,
+        clutch_pressed: float = math.nan,
+    ) -> Estimate:
+        try:
+            validity, restart = self.gate.check(t_s, omega_e_rad_s, omega_w_rad_s, T_e_Nm)
+            if validity is not Validity.OK:
+                self.logic.step_mask(0, evaluated=False)
+                return Estimate(t_s, N, validity, 0, self._nan_norms, 0.0)
+            if restart:
+                self.bank.restart(omega_e_rad_s, omega_w_rad_s)
+                self.decision.reset()
+                self._warm = 0
+            norms = self.bank.step(T_e_Nm, omega_e_rad_s, omega_w_rad_s)
+            norms_t = tuple(norms.tolist())
+            if self._warm < self.warmup_samples:
+                self._warm += 1
+                self.logic.step_mask(0, evaluated=False)
+                return Estimate(t_s, N, Validity.INITIALISING, 0, norms_t, 0.0)
+            mask = self.logic.mask(self.decision.step(norms))
+            low = self.gate.low_speed(omega_e_rad_s, omega_w_rad_s)
+            loc = self.logic.step_mask(mask, evaluated=True, low_speed=low)
+            return Estimate(t_s, loc, Validity.LOW_SPEED if low else Validity.OK, mask, norms_t, 1.0)
+        except Exception:
+            self.reset()
+            return Estimate(t_s, N, Validity.INVALID_INPUT, 0, self._nan_norms, 0.0)
+
+    def run(self, inputs: Inputs) -> BatchEstimate:
+        t, we, ww, Te = inputs.t_s, inputs.omega_e_rad_s, inputs.omega_w_rad_s, inputs.T_e_Nm
+        n = len(inputs)
+        G = len(self.gears)
+        g = gate_batch(self.tuning.limits, self.requires_torque, t, we, ww, Te)
+        validity = g.validity.copy()
+        norms = np.full((n, G), np.nan)
+        ia = np.flatnonzero(g.accepted)
+        starts = np.flatnonzero(g.segment_start[ia])
+        bounds = np.append(starts, ia.size)
+        dec_rows: list[np.ndarray] = []
+        W = self.warmup_samples
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            seg = ia[a:b]
+            norms[seg] = self.bank.run_segment(Te[seg], we[seg], ww[seg])
+            validity[seg[:W]] = Validity.INITIALISING
+            dec_rows.append(seg[W:])
+        rows = np.concatenate(dec_rows) if dec_rows else np.zeros(0, dtype=np.int64)
+        restart = np.zeros(rows.size, dtype=bool)
+        pos = 0
+        for r in dec_rows:
+            if r.size:
+                restart[pos] = True
+            pos += r.size
+        sig = np.zeros((n, G), dtype=bool)
+        sig[rows] = self.decision.run(norms[rows], restart)
+        evaluated = np.zeros(n, dtype=bool)
+        evaluated[rows] = True
+        low = g.low_speed & evaluated
+        location = self.logic.run(sig, evaluated, low)
+        validity[low] = Validity.LOW_SPEED
+        bits = np.array([1 << j for j in range(G)], dtype=np.int64)
+        signatures = sig.astype(np.int64) @ bits
+        confidence = np.where(evaluated, 1.0, 0.0)
+        self.reset()
+        return BatchEstimate(
+            gears=self.gears,
+            t_s=np.asarray(t, dtype=np.float64),
+            location=location,
+            validity=validity,
+            signatures=signatures,
+            residual_norms=norms,
+            confidence=confidence,
+        )

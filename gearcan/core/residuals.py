@@ -1,0 +1,136 @@
+"""The bank of residual generators (paper eq. (2)): one discrete-time Luenberger observer per gear location.
+
+Each generator runs on the augmented model of ``model.augmented`` (state z = (alpha, omega_e, omega_w, T_w), the
+unknown wheel torque as a constant state), discretised with ZOH at the sampling period T. In predictor form:
+
+    r~_i[k]   = C_a z_i[k] - y[k]                                   (residual: one-step prediction error)
+    z_i[k+1]  = A_d z_i[k] + B_d T_e[k] + L_i (y[k] - C_a z_i[k])   = F_i z_i[k] + G_i v[k],
+    F_i = A_d - L_i C_a,  G_i = [B_d, L_i],  v = (T_e, omega_e, omega_w).
+
+L_i places the eigenvalues of F_i at exp(s_j T) for the configured continuous poles s_j (scipy ``place_poles``).
+If the car is in gear i, r~_i -> 0 at the rate of those poles; in any other location the kinematic constraint
+d(alpha)/dt = omega_e - omega_w/tau_i is violated and r~_i stays away from 0.
+
+Scaling: omega_w is tau_i times smaller than omega_e, so the wheel component is referred to the crank:
+||r~_i|| = sqrt(r_e^2 + (r_w / tau_i)^2) in rad/s of crank speed. One threshold then means the same speed error
+in every gear.
+
+Restart: a generator (re)starts from z = (0, omega_e, omega_w, 0), i.e. zero torsion and zero wheel torque.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.signal import lfilter, place_poles
+
+from .model import augmented, discretise
+from .types import FloatArray
+from .vehicle import Vehicle
+
+
+class ResidualBank:
+    """Residual generators for all gear locations of a vehicle, in streaming and batch form."""
+
+    def __init__(self, vehicle: Vehicle, period_s: float, poles_rad_s: tuple[float, ...]) -> None:
+        if len(poles_rad_s) != 4:
+            raise ValueError("poles_rad_s needs 4 values (one per observer state)")
+        if any(p >= 0 for p in poles_rad_s):
+            raise ValueError("observer poles must be negative (stable)")
+        if len(set(poles_rad_s)) != 4:
+            raise ValueError("observer poles must be distinct")
+        self.vehicle = vehicle
+        self.period_s = float(period_s)
+        self.gears: tuple[int, ...] = vehicle.locations
+        self.poles_z = np.exp(np.asarray(poles_rad_s, dtype=np.float64) * self.period_s)
+        G = len(self.gears)
+        self.inv_tau = np.array([1.0 / g.tau for g in vehicle.gears])
+        self.F = np.zeros((G, 4, 4))
+        self.Gm = np.zeros((G, 4, 3))
+        self.L = np.zeros((G, 4, 2))
+        for j, gear in enumerate(vehicle.gears):
+            A_a, B_a, C_a = augmented(vehicle, gear)
+            Ad, Bd = discretise(A_a, B_a, self.period_s)
+            L = place_poles(Ad.T, C_a.T, self.poles_z).gain_matrix.T
+            self.L[j] = L
+            self.F[j] = Ad - L @ C_a
+            self.Gm[j, :, 0] = Bd[:, 0]
+            self.Gm[j, :, 1:] = L
+        # Streaming: one matrix product per step gives the scaled residuals and the next state of every generator.
+        # xv = (z_1, ..., z_G, T_e, omega_e, omega_w);  out = step_matrix @ xv = (z_next (4G), r_scaled (2G)).
+        n = 4 * G
+        self._n = n
+        M = np.zeros((n + 2 * G, n + 3))
+        for j in range(G):
+            M[4 * j : 4 * j + 4, 4 * j : 4 * j + 4] = self.F[j]
+            M[4 * j : 4 * j + 4, n:] = self.Gm[j]
+            M[n + 2 * j, 4 * j + 1] = 1.0  # r_e = omega_e_hat - omega_e
+            M[n + 2 * j, n + 1] = -1.0
+            M[n + 2 * j + 1, 4 * j + 2] = self.inv_tau[j]  # r_w / tau = (omega_w_hat - omega_w) / tau
+            M[n + 2 * j + 1, n + 2] = -self.inv_tau[j]
+        self._M = M
+        self._xv = np.zeros(n + 3)
+        # Batch: modal form of each generator, w = V^-1 z, so each mode is a first-order filter (lfilter).
+        self._lam: npt.NDArray[Any] = np.zeros((G, 4), dtype=np.complex128)
+        self._Vinv_G: npt.NDArray[Any] = np.zeros((G, 4, 3), dtype=np.complex128)
+        self._Vinv: npt.NDArray[Any] = np.zeros((G, 4, 4), dtype=np.complex128)
+        self._CV: npt.NDArray[Any] = np.zeros((G, 2, 4), dtype=np.complex128)
+        for j in range(G):
+            lam, V = np.linalg.eig(self.F[j])
+            Vinv = np.linalg.inv(V)
+            self._lam[j] = lam
+            self._Vinv[j] = Vinv
+            self._Vinv_G[j] = Vinv @ self.Gm[j]
+            self._CV[j] = V[1:3, :]
+        # real distinct poles (the default) give real modes: use real arithmetic, about twice as fast
+        self._real_modes = bool(np.max(np.abs(self._lam.imag)) < 1e-12 and np.max(np.abs(self._Vinv.imag)) < 1e-9)
+        if self._real_modes:
+            self._lam, self._Vinv, self._Vinv_G, self._CV = (
+                a.real.copy() for a in (self._lam, self._Vinv, self._Vinv_G, self._CV)
+            )
+
+    # ------------------------------------------------------------------ streaming
+    def restart(self, omega_e_rad_s: float, omega_w_rad_s: float) -> None:
+        """Set every generator to z = (0, omega_e, omega_w, 0)."""
+        xv = self._xv
+        xv[: self._n] = 0.0
+        xv[1 : self._n : 4] = omega_e_rad_s
+        xv[2 : self._n : 4] = omega_w_rad_s
+
+    def step(self, T_e_Nm: float, omega_e_rad_s: float, omega_w_rad_s: float) -> FloatArray:
+        """Advance one period; return ||r~_i|| (rad/s, crank-equivalent) for every gear, computed before the update."""
+        xv = self._xv
+        xv[self._n] = T_e_Nm
+        xv[self._n + 1] = omega_e_rad_s
+        xv[self._n + 2] = omega_w_rad_s
+        out = self._M @ xv
+        xv[: self._n] = out[: self._n]
+        r = out[self._n :]
+        r2 = r * r
+        norms: FloatArray = np.sqrt(r2[0::2] + r2[1::2])
+        return norms
+
+    # ------------------------------------------------------------------ batch
+    def run_segment(self, T_e_Nm: FloatArray, omega_e_rad_s: FloatArray, omega_w_rad_s: FloatArray) -> FloatArray:
+        """Scaled residual norms (n, G) of one contiguous segment, starting from a restart at its first sample."""
+        n = T_e_Nm.shape[0]
+        G = len(self.gears)
+        if n == 0:
+            return np.empty((0, G))
+        v = np.stack([T_e_Nm, omega_e_rad_s, omega_w_rad_s])  # (3, n)
+        z0 = np.array([0.0, omega_e_rad_s[0], omega_w_rad_s[0], 0.0])
+        x = self._Vinv_G.reshape(4 * G, 3) @ v  # (4G, n) modal inputs of every generator
+        w0 = (self._Vinv @ z0).reshape(4 * G)
+        lam = self._lam.reshape(4 * G)
+        w = np.empty_like(x)
+        for m in range(4 * G):
+            w[m], _ = lfilter([0.0, 1.0], [1.0, -lam[m]], x[m], zi=[w0[m]])
+        norms = np.empty((G, n))
+        for j in range(G):
+            zhat = np.real(self._CV[j] @ w[4 * j : 4 * j + 4])  # (2, n): predicted omega_e, omega_w
+            r_e = zhat[0] - omega_e_rad_s
+            r_w = (zhat[1] - omega_w_rad_s) * self.inv_tau[j]
+            np.sqrt(r_e * r_e + r_w * r_w, out=norms[j])
+        return norms.T

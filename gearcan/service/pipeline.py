@@ -1,0 +1,275 @@
+"""The gateway pipeline: decoded frames -> sample-and-hold -> estimator step per tick -> output frame.
+
+One object used by ``gearcan run``, ``gearcan demo`` and the simulators. It never reads a clock: the caller
+passes the receive time of every frame (``feed``) and the tick time (``tick``), in one time base of its choice
+(the daemon uses ``time.monotonic()``; offline replays use the frames' timestamps).
+
+Per tick t: each input holds its latest value and age a = t - t_rx. An input is timed out when a > timeout (or
+never received). Status (output ``Status`` signal):
+
+- a required input timed out -> ``INPUT_TIMEOUT`` (``FAULT`` when its frames keep arriving but are bad;
+  ``INITIALISING`` while t - t_start <= timeout and it was never received); no estimate, counter frozen,
+  the estimator is reset before the next estimate;
+- otherwise the estimator steps on (t, held values): validity OK/LOW_SPEED -> ``VALID`` (``DEGRADED`` when an
+  optional clutch / direction / reverse-light input is timed out); INITIALISING -> ``INITIALISING``; anything
+  else, or an exception in the estimator -> ``FAULT``.
+
+``Gear`` carries the location only for VALID/DEGRADED, else 15 (not available).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import can
+
+from gearcan.canio.decoder import BadInput, Decoder
+from gearcan.canio.encoder import GEAR_NOT_AVAILABLE, OutputEncoder, Status, gear_code, signature_bits
+from gearcan.canio.signalmap import (
+    CLUTCH,
+    ENGINE_SPEED,
+    ENGINE_TORQUE,
+    REVERSE_LIGHT,
+    WHEEL_DIRECTION,
+    WHEEL_SPEED,
+    InputSpec,
+)
+from gearcan.config.service import INPUT_NAMES
+from gearcan.core.estimator import Estimator
+from gearcan.core.types import Estimate, Validity
+
+log = logging.getLogger(__name__)
+
+_N_INPUTS = len(INPUT_NAMES)
+_STATUS_OPTIONAL = (CLUTCH, WHEEL_DIRECTION, REVERSE_LIGHT)
+SHADOW_MAX_S = 5.0
+"""After a reload the new estimator runs in the shadow until valid, at most this long, then takes over."""
+
+
+@dataclass
+class TickResult:
+    """What one tick produced (kept as ``Pipeline.last`` for status lines, demos and tests)."""
+
+    t_s: float
+    status: Status
+    gear: int
+    """Output Gear code (0 N, 1..8, 9 R, 15 n/a)."""
+    confidence_pct: int
+    estimate: Estimate | None
+    timed_out: int
+    inputs: tuple[float, float, float, float]
+    """(omega_e, omega_w, T_e, clutch) passed to the estimator (NaN when not stepped)."""
+    frame: can.Message
+
+
+@dataclass
+class PipelineStats:
+    frames_in: int = 0
+    frames_used: int = 0
+    updates: list[int] = field(default_factory=lambda: [0] * _N_INPUTS)
+    """Valid input updates per input index."""
+    ticks: int = 0
+    estimates: int = 0
+    estimator_errors: int = 0
+    status_counts: list[int] = field(default_factory=lambda: [0] * len(Status))
+    reloads: int = 0
+
+
+class Pipeline:
+    """decode -> hold -> step -> encode. Not thread-safe: feed and tick from one thread."""
+
+    def __init__(
+        self,
+        decoder: Decoder,
+        estimator: Estimator,
+        encoder: OutputEncoder,
+        signed_reverse: bool = False,
+        t_start_s: float | None = None,
+    ) -> None:
+        self.decoder = decoder
+        self.estimator = estimator
+        self.encoder = encoder
+        self.signed_reverse = signed_reverse
+        self.period_s = encoder.spec.period_s
+        self.specs: list[InputSpec | None] = [None] * _N_INPUTS
+        for spec in decoder.specs:
+            self.specs[spec.index] = spec
+        self.value = [math.nan] * _N_INPUTS
+        self.t_rx = [-math.inf] * _N_INPUTS
+        self.t_bad = [-math.inf] * _N_INPUTS
+        """Receive time of the last bad value per input (frames arriving but unusable -> FAULT on timeout)."""
+        self.t_start_s = t_start_s
+        self.stats = PipelineStats()
+        self.last: TickResult | None = None
+        self.on_tick: Callable[[TickResult], None] | None = None
+        self._reset_pending = False
+        self._sig_bits = signature_bits(tuple(estimator.gears))
+        self._shadow: Estimator | None = None
+        self._shadow_since = 0.0
+        self._torque_required = bool(self.specs[ENGINE_TORQUE] and self.specs[ENGINE_TORQUE].required)
+        self._required = [s.index for s in decoder.specs if s.required]
+        self._timeout = [s.timeout_s if s is not None else math.inf for s in self.specs]
+
+    # --- input side ---------------------------------------------------------------------------------------------
+    def feed(self, msg: can.Message, t_rx_s: float) -> int:
+        """Decode one received frame and hold its values at ``t_rx_s``; returns the number of input updates."""
+        st = self.stats
+        st.frames_in += 1
+        dec = self.decoder
+        updates = dec.decode(msg)
+        if dec.bad_inputs:
+            for _kind, idx in dec.bad_inputs:
+                self.t_bad[idx] = t_rx_s
+        elif dec.frame_bad is not None and dec.frame_bad >= BadInput.SHORT_DLC:
+            # a subscribed frame we could not read: all of its inputs are 'arriving but bad'
+            key = msg.arbitration_id | (1 << 31) if msg.is_extended_id else msg.arbitration_id
+            for spec in dec.specs:
+                if spec.key == key:
+                    self.t_bad[spec.index] = t_rx_s
+        if updates:
+            st.frames_used += 1
+            for idx, v in updates:
+                self.value[idx] = v
+                self.t_rx[idx] = t_rx_s
+                st.updates[idx] += 1
+        return len(updates)
+
+    # --- reload -------------------------------------------------------------------------------------------------
+    def reload(self, estimator: Estimator, t_s: float) -> None:
+        """Run ``estimator`` in the shadow on the same inputs; it takes over once valid (no gap in the output)."""
+        self._shadow = estimator
+        self._shadow_since = t_s
+        self.stats.reloads += 1
+
+    def _swap(self) -> None:
+        assert self._shadow is not None
+        self.estimator = self._shadow
+        self._shadow = None
+        self._sig_bits = signature_bits(tuple(self.estimator.gears))
+
+    # --- tick ---------------------------------------------------------------------------------------------------
+    def timed_out_mask(self, t_s: float) -> int:
+        mask = 0
+        for i in range(_N_INPUTS):
+            if self.specs[i] is not None and t_s - self.t_rx[i] > self._timeout[i]:
+                mask |= 1 << i
+        return mask
+
+    def tick(self, t_s: float) -> TickResult:
+        """One observer period at tick time ``t_s``: always returns an output frame."""
+        st = self.stats
+        st.ticks += 1
+        if self.t_start_s is None:
+            self.t_start_s = t_s
+        mask = self.timed_out_mask(t_s)
+        status: Status
+        est: Estimate | None = None
+        computed = False
+        inputs = (math.nan, math.nan, math.nan, math.nan)
+        stale_required = [i for i in self._required if mask >> i & 1]
+        if stale_required:
+            self._reset_pending = True
+            status = Status.INPUT_TIMEOUT
+            if all(self.t_rx[i] == -math.inf and t_s - self.t_start_s <= self._timeout[i] for i in stale_required):
+                status = Status.INITIALISING
+            elif any(self.t_bad[i] > self.t_rx[i] for i in stale_required):
+                status = Status.FAULT
+        else:
+            if self._reset_pending:
+                self.estimator.reset()
+                self._reset_pending = False
+            we = self.value[ENGINE_SPEED]
+            ww = self.value[WHEEL_SPEED]
+            if self.signed_reverse:
+                ww = self._signed(ww, mask)
+            te = self.value[ENGINE_TORQUE] if not mask >> ENGINE_TORQUE & 1 else math.nan
+            cl = self.value[CLUTCH] if not mask >> CLUTCH & 1 else math.nan
+            inputs = (we, ww, te, cl)
+            try:
+                est = self.estimator.step(t_s, we, ww, te, cl)
+                computed = True
+                st.estimates += 1
+            except Exception:  # the core promises not to raise; a bug must still not stop the output
+                st.estimator_errors += 1
+                if st.estimator_errors <= 3 or st.estimator_errors % 1000 == 0:
+                    log.exception("estimator step failed (%d so far)", st.estimator_errors)
+                self._reset_pending = True
+                status = Status.FAULT
+            if self._shadow is not None:
+                self._step_shadow(t_s, inputs)
+            if est is not None:
+                status = self._status_of(est, mask)
+        if est is not None and status in (Status.VALID, Status.DEGRADED):
+            gear = gear_code(est.location)
+            conf = int(round(min(max(est.confidence, 0.0), 1.0) * 100))
+            sig = self._map_signatures(est.signatures)
+        else:
+            gear = GEAR_NOT_AVAILABLE
+            conf = 0
+            sig = self._map_signatures(est.signatures) if est is not None else 0
+        if gear == GEAR_NOT_AVAILABLE:
+            conf = 0
+            if status in (Status.VALID, Status.DEGRADED):  # location beyond the frame's range (gear > 8)
+                status = Status.FAULT
+        frame = self.encoder.encode(gear, status, conf, sig, mask & 0xFF, computed)
+        st.status_counts[status] += 1
+        res = TickResult(t_s, status, gear, conf, est, mask, inputs, frame)
+        self.last = res
+        if self.on_tick is not None:
+            self.on_tick(res)
+        return res
+
+    def _step_shadow(self, t_s: float, inputs: tuple[float, float, float, float]) -> None:
+        assert self._shadow is not None
+        try:
+            sh = self._shadow.step(t_s, *inputs)
+        except Exception:
+            log.exception("reloaded estimator failed; keeping the old one")
+            self._shadow = None
+            return
+        if sh.validity.valid or t_s - self._shadow_since >= SHADOW_MAX_S:
+            log.info("reloaded estimator takes over (validity %s)", sh.validity.name)
+            self._swap()
+
+    def _signed(self, ww: float, mask: int) -> float:
+        d = self.specs[WHEEL_DIRECTION]
+        if d is not None:
+            if not mask >> WHEEL_DIRECTION & 1 and self.value[WHEEL_DIRECTION] < 0:
+                return -ww
+            return ww
+        if self.specs[REVERSE_LIGHT] is not None and not mask >> REVERSE_LIGHT & 1:
+            if self.value[REVERSE_LIGHT] > 0.5:
+                return -ww
+        return ww
+
+    def _status_of(self, est: Estimate, mask: int) -> Status:
+        v = est.validity
+        if v == Validity.OK or v == Validity.LOW_SPEED:
+            for i in _STATUS_OPTIONAL:
+                if self.specs[i] is not None and mask >> i & 1:
+                    return Status.DEGRADED
+            if self.specs[ENGINE_TORQUE] is not None and mask >> ENGINE_TORQUE & 1:
+                return Status.DEGRADED  # torque configured, optional for this estimator, and missing
+            return Status.VALID
+        if v == Validity.INITIALISING:
+            return Status.INITIALISING
+        if v == Validity.MISSING_TORQUE and mask >> ENGINE_TORQUE & 1:
+            return Status.INPUT_TIMEOUT
+        return Status.FAULT
+
+    def _map_signatures(self, signatures: int) -> int:
+        out = 0
+        bits = self._sig_bits
+        j = 0
+        while signatures and j < len(bits):
+            if signatures & 1:
+                out |= 1 << bits[j]
+            signatures >>= 1
+            j += 1
+        return out & 0xFFFF
+
+    def input_ages(self, t_s: float) -> dict[str, float]:
+        return {INPUT_NAMES[i]: t_s - self.t_rx[i] for i in range(_N_INPUTS) if self.specs[i] is not None}

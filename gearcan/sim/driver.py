@@ -1,0 +1,186 @@
+"""The driver model: pedal and lever commands at 10 ms ticks, produced by a maneuver script (a generator).
+
+A script is a generator function ``script(d: Driver)`` that sets commands (``d.set("clutch", 1.0, ramp_s=0.1)``,
+``d.lever = 2``) and yields once per driver tick; the helpers below (``wait``, ``launch``, ``shift``, ``brake``, ...)
+are ``yield from``-able building blocks. The driver sees the plant only through the fields ``t``, ``rpm``, ``kmh``,
+``engaged`` and ``locked`` that the integrator refreshes before each tick (a human sees the tachometer, the speed
+and feels the clutch bite). Pedals: ``throttle`` 0..1, ``clutch`` 0 (released) .. 1 (floor), ``brake_bar``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Generator
+from dataclasses import dataclass
+
+Script = Generator[None, None, None]
+
+
+@dataclass(frozen=True)
+class Style:
+    """Driver style: multipliers on the shift timing and the clutch release time, and the throttle level."""
+
+    shift_factor: float = 1.0
+    """Scales pedal ramps and the time spent in neutral during a shift (0.6 quick .. 1.6 slow)."""
+    release_factor: float = 1.0
+    """Scales the clutch release (slip) time (0.5 quick .. 2 slow)."""
+    throttle_factor: float = 1.0
+    """Scales throttle levels (0.7 gentle .. 1.4 sporty)."""
+
+
+class Driver:
+    """Pedal/lever state with linear ramps; the maneuver script drives it tick by tick."""
+
+    tick_s = 0.01
+
+    def __init__(self, style: Style | None = None) -> None:
+        self.style = style or Style()
+        self.throttle = 0.0
+        self.clutch = 1.0
+        self.brake_bar = 0.0
+        self.lever = 0
+        # observed plant state (refreshed by the integrator before each tick)
+        self.t = 0.0
+        self.rpm = 0.0
+        self.kmh = 0.0
+        self.engaged = 0
+        self.locked = False
+        self._ramps: dict[str, tuple[float, float, float, float]] = {}
+
+    # --- commands ----------------------------------------------------------------------------------------------
+    def set(self, name: str, target: float, ramp_s: float = 0.0) -> None:
+        """Move pedal ``name`` (throttle, clutch, brake_bar) linearly to ``target`` within ``ramp_s``."""
+        if ramp_s <= 0.0:
+            self._ramps.pop(name, None)
+            setattr(self, name, float(target))
+        else:
+            self._ramps[name] = (float(getattr(self, name)), float(target), self.t, self.t + ramp_s)
+
+    def update_ramps(self) -> None:
+        """Advance the pedal ramps to the current time ``t``."""
+        if not self._ramps:
+            return
+        for name, (a, b, t0, t1) in list(self._ramps.items()):
+            f = (self.t - t0) / (t1 - t0)
+            if f >= 1.0:
+                setattr(self, name, b)
+                del self._ramps[name]
+            else:
+                setattr(self, name, a + (b - a) * max(f, 0.0))
+
+    # --- building blocks (generators) --------------------------------------------------------------------------
+    def wait(self, seconds: float) -> Script:
+        """Hold the commands for ``seconds``."""
+        t_end = self.t + seconds - 1e-9
+        while self.t < t_end:
+            yield
+
+    def wait_until(self, cond: Callable[[], bool], max_s: float) -> Script:
+        """Hold until ``cond()`` or ``max_s`` elapsed."""
+        t_end = self.t + max_s - 1e-9
+        while self.t < t_end and not cond():
+            yield
+
+    def engage(self, gear: int, max_s: float = 1.5) -> Script:
+        """Move the lever into ``gear`` (clutch assumed pressed) and wait for the synchroniser to finish."""
+        self.lever = gear
+        yield from self.wait_until(lambda: self.engaged == gear, max_s)
+
+    def clutch_in(self, ramp_s: float = 0.12) -> Script:
+        """Press the clutch to the floor."""
+        ramp = ramp_s * self.style.shift_factor
+        self.set("clutch", 1.0, ramp)
+        yield from self.wait(ramp)
+
+    def release(self, release_s: float, throttle: float, bite: float = 0.64, closed: float = 0.2,
+                anti_stall_rpm: float = 950.0, hold_locked_s: float = 0.0) -> Script:
+        """Release the clutch: quickly to the bite point, slowly (``release_s`` times the style) through the
+        engagement zone while the throttle goes to ``throttle``, then fully; the throttle is raised while the rpm
+        sags below ``anti_stall_rpm`` (a driver's anti-stall reflex)."""
+        s = self.style
+        thr = min(1.0, throttle * s.throttle_factor)
+        self.set("clutch", bite, 0.12 * s.shift_factor)
+        yield from self.wait(0.12 * s.shift_factor)
+        slip_s = max(0.03, release_s * s.release_factor)
+        self.set("clutch", closed, slip_s)
+        self.set("throttle", thr, min(slip_s, 0.4))
+        t_end = self.t + slip_s
+        while self.t < t_end - 1e-9:
+            if anti_stall_rpm > 0 and self.rpm < anti_stall_rpm and "throttle" not in self._ramps:
+                self.throttle = min(0.8, self.throttle + 0.02)
+            yield
+        self.set("clutch", 0.0, 0.1)
+        yield from self.wait(0.1)
+        if hold_locked_s > 0:
+            yield from self.wait_until(lambda: self.locked, hold_locked_s)
+
+    def launch(self, gear: int = 1, throttle: float = 0.3, release_s: float = 1.0, brake_release_s: float = 0.0,
+               neutral_wait_s: float = 0.0) -> Script:
+        """From rest: clutch in, select ``gear``, release the clutch with throttle (optionally holding the brake
+        until the bite point, as in a hill start)."""
+        if self.clutch < 0.99:
+            yield from self.clutch_in(0.2)
+        if neutral_wait_s > 0:
+            yield from self.wait(neutral_wait_s)
+        yield from self.engage(gear)
+        yield from self.wait(0.2 * self.style.shift_factor)
+        if brake_release_s > 0:
+            s = self.style
+            self.set("clutch", 0.6, 0.15 * s.shift_factor)
+            self.set("throttle", min(1.0, throttle * 0.8 * s.throttle_factor), 0.3)
+            yield from self.wait(0.3)
+            self.set("brake_bar", 0.0, brake_release_s)
+        yield from self.release(release_s, throttle, hold_locked_s=1.0)
+
+    def accelerate(self, throttle: float, until_rpm: float = 1e9, until_kmh: float = 1e9, max_s: float = 8.0,
+                   ramp_s: float = 0.3) -> Script:
+        """Throttle to ``throttle`` until the rpm or the speed reaches a limit (or ``max_s``)."""
+        self.set("throttle", min(1.0, throttle * self.style.throttle_factor), ramp_s)
+        yield from self.wait_until(lambda: self.rpm >= until_rpm or self.kmh >= until_kmh, max_s)
+
+    def shift(self, gear: int, release_s: float = 0.5, throttle: float = 0.25, neutral_s: float = 0.25,
+              release_throttle_ramp: bool = True) -> Script:
+        """A manual shift to ``gear``: throttle off + clutch in, lever through neutral, synchroniser, release the
+        clutch (slip phase) while the throttle is reapplied."""
+        s = self.style
+        ramp = 0.12 * s.shift_factor
+        self.set("throttle", 0.0, ramp)
+        yield from self.clutch_in(0.12)
+        yield from self.wait(0.05 * s.shift_factor)
+        self.lever = 0
+        yield from self.wait(neutral_s * s.shift_factor)
+        yield from self.engage(gear)
+        yield from self.release(release_s, throttle if release_throttle_ramp else 0.0, anti_stall_rpm=0.0,
+                                hold_locked_s=1.0)
+
+    def to_neutral(self, release_clutch: bool = True) -> Script:
+        """Clutch in, lever to neutral, clutch out (coasting in neutral)."""
+        self.set("throttle", 0.0, 0.1)
+        yield from self.clutch_in(0.15)
+        yield from self.wait(0.05)
+        self.lever = 0
+        yield from self.wait(0.2 * self.style.shift_factor)
+        if release_clutch:
+            self.set("clutch", 0.0, 0.3 * self.style.shift_factor)
+            yield from self.wait(0.3 * self.style.shift_factor)
+
+    def brake(self, bar: float, until_kmh: float = 0.0, max_s: float = 8.0, ramp_s: float = 0.25,
+              clutch_at_kmh: float = 12.0) -> Script:
+        """Brake with ``bar`` until the speed falls to ``until_kmh``; presses the clutch below ``clutch_at_kmh``
+        (stall avoidance) when a gear is engaged."""
+        self.set("throttle", 0.0, 0.1)
+        self.set("brake_bar", bar, ramp_s)
+        t_end = self.t + max_s
+        while self.t < t_end and self.kmh > until_kmh + 1e-6:
+            if self.kmh < clutch_at_kmh and self.clutch < 0.99 and self.engaged != 0 and "clutch" not in self._ramps:
+                self.set("clutch", 1.0, 0.15)
+            yield
+        if until_kmh <= 0.0:
+            yield from self.wait(0.3)
+
+    def stop(self) -> Script:
+        """Come to a full stop: brake moderately, clutch in, lever to neutral, release the brake at rest."""
+        yield from self.brake(35.0, until_kmh=0.0, max_s=15.0)
+        if self.clutch < 0.99:
+            yield from self.clutch_in(0.15)
+        self.lever = 0
+        yield from self.wait(0.3)

@@ -1,0 +1,454 @@
+"""The detailed driveline plant H_M: a fixed-step (1 ms) symplectic-Euler integrator of the hybrid model.
+
+Degrees of freedom (absolute angles/speeds unless said otherwise; see docs/sim.md for the full equations):
+
+- crank + DMF primary ``w_e`` (J_e), engine block roll ``psi`` (J_b, mounts k_m, b_m);
+- DMF secondary + clutch cover ``w_f`` (J_f), joined to the crank by the two-stage torsional damper ``th_d``;
+- gearbox input shaft + clutch disc ``w_g`` (J_in + J_gear(i)), joined to ``w_f`` by the clutch (stick-slip);
+- drive-shaft twist ``th_s`` (incl. the backlash dead zone), rate ``tau (w_g - w_psi) + w_psi - w_w``;
+- front (driven) wheels ``w_w``, rear wheels ``w_r``, vehicle speed ``v``; tire slips ``kap_f``, ``kap_r`` with
+  relaxation  sigma d(kap)/dt + |v| kap = w r - v,  F = mu Fz sin(C atan(B kap)) (+ low-speed damping);
+- mean indicated torque ``T_ind`` (first-order lag), idle PI integrator, ABS pressure factors.
+
+Engine torque between crank and block:  T_e = T_ind - T_f(w_rel) + (a0 + a1 T_ind) sin(2 theta_rel).
+Generalised force on the block: -T_e - (1 - tau) T_s - k_m psi - b_m w_psi (the gear reaction).
+Clutch: locked -> one body, T_c = T_d - J_f a, breaks away when |T_c| > mu_s capacity; slipping ->
+T_c = mu_d capacity sign(w_f - w_g), locks when the slip speed crosses zero.
+Backlash: T_s = k (th_s -+ lash/2) + b dth_s in contact (sign-limited), 0 in the free zone.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .driver import Driver, Script
+from .params import GEAR_CODES, PlantVehicle
+
+G = 9.81
+CLUTCH_OPEN, CLUTCH_LOCKED, CLUTCH_SLIP_POS, CLUTCH_SLIP_NEG = 0, 1, 2, 3
+
+
+@dataclass
+class InitialState:
+    """Initial conditions: speed, engaged gear and whether the clutch starts locked (pedal released)."""
+
+    v_mps: float = 0.0
+    gear: int = 0
+    clutch_locked: bool = False
+    rpm: float = 830.0
+    lever: int | None = None
+
+
+@dataclass
+class PlantRecord:
+    """Plant outputs on the integration grid (one row per step)."""
+
+    dt_s: float
+    t_s: np.ndarray
+    location: np.ndarray
+    lever: np.ndarray
+    engaged: np.ndarray
+    clutch: np.ndarray
+    omega_e_rad_s: np.ndarray
+    """Crank speed relative to the block (what the crank sensor sees)."""
+    theta_e_rad: np.ndarray
+    """Crank angle relative to the block (for the tooth-time segment average)."""
+    omega_w_rad_s: np.ndarray
+    omega_r_rad_s: np.ndarray
+    v_mps: np.ndarray
+    t_ind_Nm: np.ndarray
+    brake_bar: np.ndarray
+    clutch_pedal: np.ndarray
+    diag: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+def _torque_max(p: PlantVehicle) -> Callable[[float], float]:
+    xs = [x * math.pi / 30.0 for x in p.torque_curve_rpm]
+    ys = list(p.torque_curve_Nm)
+
+    def tmax(w: float) -> float:
+        if w <= xs[0]:
+            return ys[0]
+        if w >= xs[-1]:
+            return ys[-1]
+        i = bisect.bisect_right(xs, w)
+        x0, x1 = xs[i - 1], xs[i]
+        return ys[i - 1] + (ys[i] - ys[i - 1]) * (w - x0) / (x1 - x0)
+
+    return tmax
+
+
+def integrate(
+    p: PlantVehicle,
+    script_fn: Callable[[Driver], Script],
+    driver: Driver,
+    *,
+    init: InitialState | None = None,
+    slope: float = 0.0,
+    dt_s: float = 0.001,
+    max_s: float = 120.0,
+    tail_s: float = 0.5,
+    rough_front: list[float] | None = None,
+    rough_rear: list[float] | None = None,
+    diagnostics: bool = False,
+) -> PlantRecord:
+    """Run the plant under ``script_fn(driver)`` until the script ends (+ ``tail_s``) or ``max_s``.
+
+    ``slope`` is the road grade (rise/run, + uphill); ``rough_*`` are per-step relative normal-load
+    perturbations (rough road). With ``diagnostics`` the internal states and forces are recorded too.
+    """
+    init = init or InitialState()
+    dt = dt_s
+    n_max = int(round(max_s / dt)) + 1
+    steps_per_tick = int(round(driver.tick_s / dt))
+
+    # --- parameters as locals ------------------------------------------------------------------------------------
+    m = p.mass_kg
+    r = p.tire_radius_m
+    Je, Jf, Jb = p.j_engine_kgm2, p.j_flywheel2_kgm2, p.j_block_kgm2
+    Jw, Jr = p.j_front_kgm2, p.j_rear_kgm2
+    km, bm = p.k_mount_Nm_rad, p.b_mount_Nms_rad
+    k1, k2, a1, bd = p.damper_k1_Nm_rad, p.damper_k2_Nm_rad, p.damper_stage1_rad, p.damper_b_Nms_rad
+    ks, bs, lash = p.k_shaft_Nm_rad, p.b_shaft_Nms_rad, 0.5 * p.backlash_rad
+    bg = p.b_input_Nms_rad
+    c0, c1, c2 = p.friction_Nm
+    pa0, pa1 = p.pulse_base_Nm, p.pulse_gain
+    lag_k = dt / p.torque_lag_s
+    mf_b, mf_c, mu = p.mf_b, p.mf_c, p.mu_road
+    inv_sigma = 1.0 / p.relaxation_m
+    c_low, v_low = p.low_speed_damping_Ns_m, p.low_speed_mps
+    cos_a = 1.0 / math.sqrt(1.0 + slope * slope)
+    sin_a = slope * cos_a
+    f_grade = m * G * sin_a
+    f_rr0 = p.rolling_coeff * m * G * cos_a
+    aero_k = 0.5 * p.air_density_kg_m3 * p.cd_area_m2
+    fz_tot = m * G * cos_a
+    share_f = p.front_static_share
+    h_over_l = p.cg_height_m / p.wheelbase_m
+    cap_full, mu_ratio = p.clutch_capacity_Nm, p.mu_ratio
+    ped_open, ped_closed = p.pedal_open, p.pedal_closed
+    kbf, kbr = p.brake_front_Nm_bar, p.brake_rear_Nm_bar
+    tsync_cap, sync_done = p.sync_torque_Nm, p.sync_done_rad_s
+    tau_of = dict(zip(GEAR_CODES, p.taus, strict=True))
+    tau_of[0] = 0.0
+    jg_of = {code: p.j_input_kgm2 + jg for code, jg in zip(GEAR_CODES, p.j_gear_kgm2, strict=True)}
+    jg_of[0] = p.j_input_kgm2
+    tmax = _torque_max(p)
+    rpm2w = math.pi / 30.0
+    w_idle = p.idle_rpm * rpm2w
+    w_cut, w_resume = p.fuel_cut_rpm[0] * rpm2w, p.fuel_cut_rpm[1] * rpm2w
+    w_limit = p.rev_limit_rpm * rpm2w
+    kp, ki = p.idle_kp_Nm_s, p.idle_ki_Nm
+    abs_rel, abs_re, abs_vmin = p.abs_release_slip, p.abs_reapply_slip, p.abs_min_speed_mps
+    tick = driver.tick_s
+
+    # --- initial state ------------------------------------------------------------------------------------------
+    v = init.v_mps
+    w_w = w_r = v / r
+    gear = init.gear
+    tau = tau_of[gear]
+    Jg = jg_of[gear]
+    if gear != 0:
+        w_g = w_w / tau
+    else:
+        w_g = init.rpm * rpm2w if init.clutch_locked else 0.0
+    locked = init.clutch_locked
+    w_e = w_f = w_g if (locked and gear != 0) else init.rpm * rpm2w
+    if locked:
+        w_g = w_f
+    lever = init.lever if init.lever is not None else gear
+    th_e = th_d = th_s = 0.0
+    psi = w_psi = 0.0
+    kap_f = kap_r = 0.0
+    t_ind = c0 + c1 * w_e + c2 * w_e * w_e
+    pi_int = 0.0
+    fuel_cut = False
+    abs_f = abs_r = 1.0
+    abs_rel_f = abs_rel_r = False
+    ax = 0.0
+    driver.lever = lever
+    driver.clutch = 0.0 if locked else 1.0
+    driver.t = 0.0
+    driver.rpm = w_e / rpm2w
+    driver.kmh = v * 3.6
+    driver.engaged = gear
+    driver.locked = locked
+    script = script_fn(driver)
+    script_done = False
+    t_stop = max_s
+
+    # per-tick quantities
+    cap_s = cap_d = 0.0
+    tb_f = tb_r = 0.0
+    t_dem = t_ind
+    fz_f, fz_r = fz_tot * share_f, fz_tot * (1.0 - share_f)
+    brake_bar = 0.0
+    pedal = driver.clutch
+    syncing = False
+    v_tick = v
+
+    # --- records ------------------------------------------------------------------------------------------------
+    rec_loc = [0] * n_max
+    rec_lever = [0] * n_max
+    rec_eng = [0] * n_max
+    rec_cl = [0] * n_max
+    rec_we = [0.0] * n_max
+    rec_th = [0.0] * n_max
+    rec_ww = [0.0] * n_max
+    rec_wr = [0.0] * n_max
+    rec_v = [0.0] * n_max
+    rec_ti = [0.0] * n_max
+    rec_bb = [0.0] * n_max
+    rec_cp = [0.0] * n_max
+    diag_rows: list[tuple[float, ...]] = []
+    rough = rough_front is not None
+    sin, atan, copysign = math.sin, math.atan, math.copysign
+
+    k = 0
+    n = n_max
+    for k in range(n_max):
+        t = k * dt
+        # ---------------- driver / ECU tick (10 ms) ----------------
+        if k % steps_per_tick == 0:
+            driver.t = t
+            w_rel_now = w_e - w_psi
+            driver.rpm = w_rel_now / rpm2w
+            driver.kmh = v * 3.6
+            driver.engaged = gear
+            driver.locked = locked
+            if not script_done:
+                try:
+                    next(script)
+                except StopIteration:
+                    script_done = True
+                    t_stop = min(max_s, t + tail_s)
+                driver.update_ramps()
+            thr = min(1.0, max(0.0, driver.throttle))
+            pedal = min(1.0, max(0.0, driver.clutch))
+            brake_bar = max(0.0, driver.brake_bar)
+            # clutch capacity from the pedal (diaphragm-spring clamp curve)
+            s = (ped_open - pedal) / (ped_open - ped_closed)
+            s = 0.0 if s <= 0.0 else (1.0 if s >= 1.0 else s)
+            cap_s = cap_full * s * math.sqrt(s)
+            cap_d = cap_s * mu_ratio
+            # lever -> synchroniser / engagement
+            new_lever = int(driver.lever)
+            if new_lever != lever:
+                lever = new_lever
+                if gear != 0 and gear != lever:
+                    gear = 0
+                    tau = 0.0
+                    Jg = jg_of[0]
+            syncing = lever != 0 and gear != lever
+            # engine ECU: torque demand, idle PI, fuel cut, rev limiter
+            if fuel_cut:
+                if thr > 0.01 or w_rel_now < w_resume:
+                    fuel_cut = False
+            elif thr <= 0.01 and w_rel_now > w_cut:
+                fuel_cut = True
+            if fuel_cut:
+                t_dem = 0.0
+                pi_int = 0.0
+            else:
+                err = w_idle - w_rel_now
+                t_ff = c0 + c1 * w_idle + c2 * w_idle * w_idle
+                t_pi = t_ff + kp * err + pi_int
+                if 0.0 < t_pi < 90.0 or (t_pi <= 0.0 < err) or (t_pi >= 90.0 > err):
+                    pi_int += ki * err * tick
+                t_pi = min(90.0, max(0.0, t_pi))
+                t_dem = max(thr * tmax(w_rel_now), t_pi)
+                if w_rel_now > w_limit:
+                    t_dem = 0.0
+            # brakes with a two-threshold ABS per axle
+            if v > abs_vmin:
+                sl_f = (w_w * r - v) / v
+                sl_r = (w_r * r - v) / v
+                if sl_f < abs_rel:
+                    abs_rel_f = True
+                elif sl_f > abs_re:
+                    abs_rel_f = False
+                if sl_r < abs_rel:
+                    abs_rel_r = True
+                elif sl_r > abs_re:
+                    abs_rel_r = False
+            else:
+                abs_rel_f = abs_rel_r = False
+            abs_f = max(0.0, abs_f - tick / 0.04) if abs_rel_f else min(1.0, abs_f + tick / 0.12)
+            abs_r = max(0.0, abs_r - tick / 0.04) if abs_rel_r else min(1.0, abs_r + tick / 0.12)
+            tb_f = kbf * brake_bar * abs_f
+            tb_r = kbr * brake_bar * abs_r
+            # load transfer from the filtered longitudinal acceleration
+            ax += 0.3 * ((v - v_tick) / tick - ax)
+            v_tick = v
+            dfz = m * ax * h_over_l
+            fz_f = fz_tot * share_f - dfz
+            fz_r = fz_tot * (1.0 - share_f) + dfz
+        if t >= t_stop:
+            n = k
+            break
+
+        # ---------------- continuous dynamics (1 step) ----------------
+        t_ind += (t_dem - t_ind) * lag_k
+        w_rel = w_e - w_psi
+        t_fr = c0 + c1 * w_rel + c2 * w_rel * w_rel if w_rel > 0.0 else c0 * w_rel
+        t_e = t_ind - t_fr + (pa0 + pa1 * t_ind) * sin(2.0 * (th_e - psi))
+        # torsional damper (two stages) between crank and DMF secondary
+        if th_d > a1:
+            t_d = k1 * a1 + k2 * (th_d - a1)
+        elif th_d < -a1:
+            t_d = -k1 * a1 + k2 * (th_d + a1)
+        else:
+            t_d = k1 * th_d
+        t_d += bd * (w_e - w_f)
+        # drive shafts with backlash
+        if gear != 0:
+            dth_s = tau * (w_g - w_psi) + w_psi - w_w
+            if th_s > lash:
+                t_s = ks * (th_s - lash) + bs * dth_s
+                if t_s < 0.0:
+                    t_s = 0.0
+            elif th_s < -lash:
+                t_s = ks * (th_s + lash) + bs * dth_s
+                if t_s > 0.0:
+                    t_s = 0.0
+            else:
+                t_s = 0.0
+        else:
+            dth_s = 0.0
+            t_s = 0.0
+        # synchroniser (input shaft towards the selected gear's speed)
+        if syncing:
+            w_target = w_w / tau_of[lever]
+            dw = w_g - w_target
+            if -sync_done < dw < sync_done:
+                gear = lever
+                tau = tau_of[gear]
+                Jg = jg_of[gear]
+                syncing = False
+                th_s = 0.0
+                w_g = w_target
+                if locked:
+                    w_f = w_target
+                t_sync = 0.0
+            else:
+                t_sync = -tsync_cap if dw > 0.0 else tsync_cap
+        else:
+            t_sync = 0.0
+        # tires
+        va = v if v >= 0.0 else -v
+        slip_f = w_w * r - v
+        slip_r = w_r * r - v
+        kap_f += dt * (slip_f - va * kap_f) * inv_sigma
+        kap_r += dt * (slip_r - va * kap_r) * inv_sigma
+        if kap_f > 1.0:
+            kap_f = 1.0
+        elif kap_f < -1.0:
+            kap_f = -1.0
+        if kap_r > 1.0:
+            kap_r = 1.0
+        elif kap_r < -1.0:
+            kap_r = -1.0
+        if rough:
+            ff = mu * fz_f * (1.0 + rough_front[k]) * sin(mf_c * atan(mf_b * kap_f))
+            fr = mu * fz_r * (1.0 + rough_rear[k]) * sin(mf_c * atan(mf_b * kap_r))
+        else:
+            ff = mu * fz_f * sin(mf_c * atan(mf_b * kap_f))
+            fr = mu * fz_r * sin(mf_c * atan(mf_b * kap_r))
+        if va < v_low:
+            damp = c_low * (1.0 - va / v_low)
+            ff += damp * slip_f
+            fr += damp * slip_r
+        # clutch (stick-slip) and the shafts on both sides of it
+        t_load = tau * t_s + bg * w_g - t_sync
+        if locked:
+            acc = (t_d - t_load) / (Jf + Jg)
+            t_c = t_d - Jf * acc
+            if t_c > cap_s or t_c < -cap_s:
+                locked = False
+            else:
+                w_f += acc * dt
+                w_g = w_f
+        if not locked:
+            dw = w_f - w_g
+            t_c = cap_d if dw > 0.0 else (-cap_d if dw < 0.0 else (cap_d if t_d > t_load else -cap_d))
+            if cap_d == 0.0:
+                t_c = 0.0
+            wf_new = w_f + dt * (t_d - t_c) / Jf
+            wg_new = w_g + dt * (t_c - t_load) / Jg
+            if cap_d > 0.0 and dw != 0.0 and dw * (wf_new - wg_new) <= 0.0:
+                w_f = w_g = (Jf * wf_new + Jg * wg_new) / (Jf + Jg)
+                locked = True
+            else:
+                w_f, w_g = wf_new, wg_new
+        # crank and block
+        w_e += dt * (t_e - t_d) / Je
+        if w_e < w_psi:
+            w_e = w_psi
+        w_psi += dt * (-t_e - (1.0 - tau) * t_s - km * psi - bm * w_psi) / Jb
+        # wheels (Coulomb brakes, no reversal through the brake) and the body
+        w_tmp = w_w + dt * (t_s - ff * r) / Jw
+        imp = dt * tb_f / Jw
+        w_w = 0.0 if -imp <= w_tmp <= imp else (w_tmp - imp if w_tmp > 0.0 else w_tmp + imp)
+        w_tmp = w_r - dt * fr * r / Jr
+        imp = dt * tb_r / Jr
+        w_r = 0.0 if -imp <= w_tmp <= imp else (w_tmp - imp if w_tmp > 0.0 else w_tmp + imp)
+        rr = v * 20.0
+        rr = f_rr0 if rr > 1.0 else (-f_rr0 if rr < -1.0 else f_rr0 * rr)
+        v += dt * (ff + fr - rr - aero_k * v * va - f_grade) / m
+        # positions (with the new speeds)
+        th_e += dt * w_e
+        psi += dt * w_psi
+        th_d += dt * (w_e - w_f)
+        if gear != 0:
+            th_s += dt * (tau * (w_g - w_psi) + w_psi - w_w)
+        # ---------------- records ----------------
+        if locked:
+            cl = CLUTCH_LOCKED
+            rec_loc[k] = gear
+        else:
+            cl = CLUTCH_OPEN if cap_d == 0.0 else (CLUTCH_SLIP_POS if w_f > w_g else CLUTCH_SLIP_NEG)
+        rec_cl[k] = cl
+        rec_lever[k] = lever
+        rec_eng[k] = gear
+        rec_we[k] = w_e - w_psi
+        rec_th[k] = th_e - psi
+        rec_ww[k] = w_w
+        rec_wr[k] = w_r
+        rec_v[k] = v
+        rec_ti[k] = t_ind
+        rec_bb[k] = brake_bar
+        rec_cp[k] = pedal
+        if diagnostics:
+            diag_rows.append(
+                (w_e, w_f, w_g, w_psi, w_w, w_r, v, th_d, th_s, psi, t_e, ff, fr, slip_f, slip_r, Jg, t_s, t_c, gear)
+            )
+    else:
+        n = n_max
+
+    rec = PlantRecord(
+        dt_s=dt,
+        t_s=np.arange(n) * dt,
+        location=np.asarray(rec_loc[:n], dtype=np.int8),
+        lever=np.asarray(rec_lever[:n], dtype=np.int8),
+        engaged=np.asarray(rec_eng[:n], dtype=np.int8),
+        clutch=np.asarray(rec_cl[:n], dtype=np.int8),
+        omega_e_rad_s=np.asarray(rec_we[:n]),
+        theta_e_rad=np.asarray(rec_th[:n]),
+        omega_w_rad_s=np.asarray(rec_ww[:n]),
+        omega_r_rad_s=np.asarray(rec_wr[:n]),
+        v_mps=np.asarray(rec_v[:n]),
+        t_ind_Nm=np.asarray(rec_ti[:n]),
+        brake_bar=np.asarray(rec_bb[:n]),
+        clutch_pedal=np.asarray(rec_cp[:n]),
+    )
+    if diagnostics and diag_rows:
+        names = ("w_e", "w_f", "w_g", "w_psi", "w_w", "w_r", "v", "th_d", "th_s", "psi", "t_e", "ff", "fr",
+                 "slip_f", "slip_r", "j_g", "t_s", "t_c", "gear")
+        arr = np.asarray(diag_rows[:n])
+        rec.diag = {name: arr[:, i] for i, name in enumerate(names)}
+    return rec

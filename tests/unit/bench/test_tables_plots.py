@@ -1,0 +1,45 @@
+"""Tables (text, Markdown) and plots (PNG files) of gearcan bench, on fakes."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from gearcan.bench import plots, runner, tables
+
+from .test_runner import VEHICLE, FollowRatio, fake_run
+
+
+def _doc():
+    res = runner.run_variant(["a"], 0, ["fake"], lambda m: FollowRatio(), lambda s, seed=0, **o: fake_run(), VEHICLE)
+    return runner.bench_report("quick", 0, ["fake"], [res, res.__class__("no-torque", {"torque_signal": False}, res.records)])
+
+
+def test_text_and_markdown_tables():
+    doc = _doc()
+    text = tables.text_table(tables.rows(doc, "methods"))
+    assert "within 250 ms" in text and "fake" in text
+    md = tables.markdown_report(doc, "gearcan bench --suite quick --seed 0")
+    assert "| suite | method |" in md
+    assert "gearcan bench --suite quick --seed 0" in md
+    assert "#### Robustness" in md and "no-torque" in md
+    assert "#### Calibration" in md
+
+
+def test_relay_hysteresis():
+    norms = np.array([[5.0], [2.0], [0.5], [2.0], [4.0], [2.0]])
+    assert plots.relay(norms, 1.0, 3.0)[:, 0].tolist() == [False, False, True, True, False, False]
+
+
+def test_plots_write_pngs(tmp_path):
+    run = fake_run()
+    run.truth.omega_w_rad_s = np.full(run.truth.t_s.shape, 30.0)
+    run.truth.v_mps = np.full(run.truth.t_s.shape, 9.0)
+    inp = runner.inputs_from_run(run, VEHICLE)
+    est = FollowRatio().run(inp)
+    estimator = SimpleNamespace(tuning=SimpleNamespace(eps_low_rad_s=1.0, eps_high_rad_s=3.0, t_delay_s=0.036))
+    p6 = plots.fig6(tmp_path / "f6.png", run, inp, {"fake": est}, VEHICLE)
+    p7 = plots.fig7(tmp_path / "f7.png", run, est, estimator, plots.transition_window(run, 2))
+    for p in (p6, p7):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

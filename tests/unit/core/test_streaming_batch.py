@@ -1,0 +1,74 @@
+"""Streaming ``step`` and batch ``run`` give the same estimates (locations exactly, residuals to 1e-9)."""
+
+import numpy as np
+import pytest
+from hm import simulate_gear_schedule
+
+from gearcan.core.registry import METHODS, make_estimator
+from gearcan.core.types import Inputs
+
+
+def stream(est, inputs):
+    est.reset()
+    return [
+        est.step(float(t), float(a), float(b), float(c))
+        for t, a, b, c in zip(inputs.t_s, inputs.omega_e_rad_s, inputs.omega_w_rad_s, inputs.T_e_Nm, strict=True)
+    ]
+
+
+def assert_same(batch, rows):
+    assert [r.location for r in rows] == batch.location.tolist()
+    assert [int(r.validity) for r in rows] == batch.validity.tolist()
+    assert [r.signatures for r in rows] == batch.signatures.tolist()
+    s = np.array([r.residual_norms for r in rows])
+    np.testing.assert_array_equal(np.isnan(s), np.isnan(batch.residual_norms))
+    scale = np.nanmax(np.abs(batch.residual_norms)) + 1.0
+    np.testing.assert_allclose(s, batch.residual_norms, rtol=1e-9, atol=1e-9 * scale)
+    np.testing.assert_array_equal([r.confidence for r in rows], batch.confidence)
+
+
+def random_drive(vehicle, seed, n_blocks=12):
+    rng = np.random.default_rng(seed)
+    gears = list(vehicle.locations)
+    schedule = [(int(rng.choice(gears)), float(rng.uniform(0.2, 1.5))) for _ in range(n_blocks)]
+    inputs, _ = simulate_gear_schedule(vehicle, schedule, omega_e0=rng.uniform(90, 300), seed=seed)
+    n = len(inputs)
+    we = inputs.omega_e_rad_s + rng.normal(0, 0.5, n)
+    ww = np.abs(inputs.omega_w_rad_s + rng.normal(0, 0.05, n))
+    te = inputs.T_e_Nm + rng.normal(0, 5, n)
+    t = inputs.t_s.copy()
+    # sprinkle every kind of bad sample, and a few gaps
+    for _ in range(8):
+        k = int(rng.integers(0, n))
+        kind = int(rng.integers(0, 6))
+        if kind == 0:
+            we[k] = np.nan
+        elif kind == 1:
+            ww[k] = np.inf
+        elif kind == 2:
+            we[k] = -5.0
+        elif kind == 3:
+            te[k : k + 3] = np.nan
+        elif kind == 4 and k > 2:
+            t[k] = t[k - 2]
+        else:
+            t[k:] += 0.1  # a gap: restart
+    return Inputs(t, we, ww, te)
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_streaming_equals_batch_on_long_random_inputs(vehicle, method, seed):
+    inputs = random_drive(vehicle, seed)
+    assert len(inputs) > 500
+    est = make_estimator(method, vehicle)
+    batch = est.run(inputs)
+    assert_same(batch, stream(est, inputs))
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_run_twice_is_identical(vehicle, method):
+    inputs = random_drive(vehicle, 7)
+    est = make_estimator(method, vehicle)
+    a, b = est.run(inputs), est.run(inputs)
+    np.testing.assert_array_equal(a.location, b.location)
