@@ -45,6 +45,6 @@ signals:
     values: {"1": "1", "2": "2", "3": "3", "4": "4", "5": "5", "6": "6", "7": N, "0": N}   # raw -> location
     timeout_ms: 50
 estimator:
-  method: paper
+  method: paper             # default tuning: 99.3 % agreement with the ECU (docs/tools.md)
 output:
   dbc: ../dbc/gearcan_output.dbc

@@ -10,9 +10,10 @@ vehicle:
   tire_radius_m: 0.300      # 195/65 R15 dynamic rolling radius, about 0.97 x static (research notes §1.4)
   b_w_Nms_rad: 1.0          # estimate: linearised rolling/aero loss at the wheel
 gearbox:
-  # Getrag F17 family ratios (Opel F17 as fitted to Astra G Diesels); verify against the car's workshop manual.
-  ratios: [3.58, 2.02, 1.35, 0.98, 0.81]
-  reverse_ratio: 3.31
+  # Opel F13/F17 five-speed transaxle ratio set (3.727/2.136/1.414/1.121/0.892, R 3.545) with the Diesel's
+  # 3.74 final drive, as published for Astra G/H 1.7 Diesels; verify against the car's workshop manual.
+  ratios: [3.727, 2.136, 1.414, 1.121, 0.892]
+  reverse_ratio: 3.545
   final_drive: 3.74
   reverse_signed: false     # wheel speeds on CAN are unsigned: R is identified by its ratio only
 driveline:

@@ -19,7 +19,8 @@ Truth interval
 Engagement
     A truth interval of a gear g (R included) lasting at least ``MIN_INTERVAL_S`` = 300 ms that begins inside the
     recording (a gear already engaged at the first sample is not an engagement: the estimator's warm-up is no
-    identification delay).
+    identification delay). A gear re-locking after an N interval (a slip) shorter than 300 ms is an engagement
+    too; ``reengagements`` counts them.
 
 Identification delay
     ``d = max(0, t* - t_enter)``. ``t*`` is the first output tick t >= t_search at which the asserted location is g
@@ -110,6 +111,8 @@ class Engagement:
     t_enter_s: float
     t_exit_s: float
     delay_s: float
+    reengagement: bool = False
+    """The same gear was engaged just before, separated only by an N interval shorter than 300 ms (a slip)."""
 
     @property
     def missed(self) -> bool:
@@ -216,7 +219,7 @@ def score_run(
     ivs = intervals(truth_t_s, truth_location)
     t_first = float(truth_t_s[0])
 
-    for iv in ivs:
+    for i, iv in enumerate(ivs):
         if iv.duration_s < MIN_INTERVAL_S - 1e-9 or iv.t_enter_s <= t_first:
             continue
         if iv.location != N:
@@ -234,7 +237,8 @@ def score_run(
                 lambda t, te=t_enter, tx=t_exit: min(max(t, te) + HOLD_S, tx),
             )
             d = float("nan") if np.isnan(t_star) else max(0.0, t_star - t_enter)
-            m.engagements.append(Engagement(g, t_enter, t_exit, d))
+            re = i >= 2 and iv.prev == N and ivs[i - 1].duration_s < MIN_INTERVAL_S and ivs[i - 2].location == g
+            m.engagements.append(Engagement(g, t_enter, t_exit, d, bool(re)))
         else:
             t_enter, t_exit = iv.t_enter_s, iv.t_exit_s
             t_star = _first_holding_tick(out == N, tick_t, t_enter, t_exit, lambda t, tx=t_exit: min(t + HOLD_S, tx))
@@ -320,6 +324,7 @@ def summarize(runs: Sequence[RunMetrics], calibration: bool = False) -> dict[str
     spurious = sum(r.spurious_switches for r in runs)
     out: dict[str, Any] = {
         "engagements": n_eng,
+        "reengagements": sum(1 for e in engagements if e.reengagement),
         "within_250ms": round(within / n_eng, 4) if n_eng else None,
         "delay_ms": _pct(delays, DELAY_QUANTILES),
         "wrong_gear_fraction": round(sum(r.wrong_gear_ticks for r in runs) / ticks, 6) if ticks else None,

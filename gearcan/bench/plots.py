@@ -130,7 +130,7 @@ def fig7(
 
     ax = axes[1]
     if lo is not None and hi is not None:
-        h = relay(np.nan_to_num(norms, nan=np.inf), lo, hi)
+        h = relay(np.where(est.valid[:, None], np.nan_to_num(norms, nan=np.inf), np.inf), lo, hi)
         for j, name in enumerate(names):
             ax.step(t[sel], h[sel, j] * 0.8 + j, where="post", lw=1.0, label=name)
     ax.set_yticks(range(len(names)))

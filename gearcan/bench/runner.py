@@ -86,12 +86,14 @@ def score(run: Any, est: BatchEstimate) -> M.RunMetrics:
 
 
 def maneuver_family(run: Any) -> str:
-    """The named maneuver a run belongs to (randomised variants report their base maneuver)."""
+    """The named maneuver a run belongs to; the seeded random drives (``random-NNN``) form one group, ``random``."""
     meta = getattr(run, "meta", None) or {}
     for key in ("base_maneuver", "base", "family"):
         if isinstance(meta.get(key), str):
             return str(meta[key])
     name = str(run.maneuver)
+    if name.startswith("random-"):
+        return "random"
     for sep in ("#", "@", "/"):
         name = name.split(sep)[0]
     return name

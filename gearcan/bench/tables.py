@@ -20,6 +20,7 @@ COLUMNS = (
     ("n_delay_ms.p50", "N p50"),
     ("n_delay_ms.p90", "N p90"),
     ("n_delay_ms.max", "N max"),
+    ("n_missed", "N missed"),
     ("spurious_switches_per_h", "spurious/h"),
 )
 

@@ -127,7 +127,9 @@ def build_frame_table(
                     strict=True,
                 )
             except Exception as exc:
-                raise ConfigError(f"user_signals[{i}]", f"{us.name} does not fit in {old.name}: {exc}", source) from None
+                raise ConfigError(
+                    f"user_signals[{i}]", f"{us.name} does not fit in {old.name}: {exc}", source
+                ) from None
         by_key[key] = new
     by_name: dict[str, Message] = {}
     for msg in by_key.values():

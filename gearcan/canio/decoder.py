@@ -214,7 +214,12 @@ def decode_messages(decoder: Decoder, messages: Iterable[can.Message]) -> Decode
         streams[spec.name] = (t_arr, v_arr)
     counts = {kind.label: decoder.bad_counts[kind] for kind in BadInput}
     return DecodedLog(
-        streams=streams, bad_counts=counts, n_messages=n, n_used=used, t_first_s=t_first, t_last_s=t_last,
+        streams=streams,
+        bad_counts=counts,
+        n_messages=n,
+        n_used=used,
+        t_first_s=t_first,
+        t_last_s=t_last,
         specs=decoder.specs,
     )
 

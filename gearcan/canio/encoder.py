@@ -98,7 +98,9 @@ class OutputEncoder:
         crc = self._msg.get_signal_by_name("CRC")
         cnt = self._msg.get_signal_by_name("AliveCounter")
         if (crc.start, crc.length, cnt.start, cnt.length) != (0, 8, 8, 4) or crc.byte_order != "little_endian":
-            raise ConfigError("output.message", "E2E P01 layout needs CRC at bits 0..7 and AliveCounter at 8..11", source)
+            raise ConfigError(
+                "output.message", "E2E P01 layout needs CRC at bits 0..7 and AliveCounter at 8..11", source
+            )
         if period_ms is None:
             period_ms = float(self._msg.cycle_time) if self._msg.cycle_time else 12.0
         fid = self._msg.frame_id if frame_id is None else frame_id

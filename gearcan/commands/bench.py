@@ -34,6 +34,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="add rows with no torque signal and with k/b of the plant scaled by 0.7 and 1.3",
     )
     parser.add_argument("--per-maneuver", action="store_true", help="also print the per-maneuver table")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="METHOD.KEY=VALUE",
+        help="override one tuning value of a method, e.g. paper.eps_low_rad_s=2.0 (repeatable; YAML values)",
+    )
+    parser.add_argument(
+        "--worst", type=int, default=0, metavar="N", help="print the N slowest (missed first) engagements per method"
+    )
+    parser.add_argument("--details", action="store_true", help="add every engagement's delay to the JSON")
     parser.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
 
 
@@ -55,10 +66,47 @@ def _specs(suite: str, seed: int) -> list[Any]:
 
     if suite in ("quick", "full"):
         return list(sim.suite(suite, seed=seed))
+    if suite.startswith("random-") and suite[7:].isdigit():
+        return [sim.random_spec(int(suite[7:]), seed)]
     names = list(sim.named_maneuvers())
     if suite not in names:
-        raise ConfigError("--suite", f"{suite!r} is not quick, full or a maneuver; maneuvers: {', '.join(names)}")
+        raise ConfigError(
+            "--suite", f"{suite!r} is not quick, full, random-NNN or a maneuver; maneuvers: {', '.join(names)}"
+        )
     return [suite]
+
+
+def _tuning(items: list[str], methods: list[str]) -> dict[str, dict[str, Any]]:
+    """``METHOD.KEY=VALUE`` items -> {method: {key: value}} (values parsed as YAML scalars or lists)."""
+    import yaml
+
+    out: dict[str, dict[str, Any]] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        method, dot, key = name.strip().partition(".")
+        if not sep or not dot or not key:
+            raise ConfigError("--set", f"{item!r} is not METHOD.KEY=VALUE")
+        if method not in methods:
+            raise ConfigError("--set", f"{method!r} is not one of the benched methods ({', '.join(methods)})")
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError("--set", f"{item!r}: {exc}") from exc
+        node = out.setdefault(method, {})
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = value
+    return out
+
+
+def _worst(variant: Any, method: str, n: int) -> list[tuple[str, int, float, float]]:
+    """The n slowest engagements of one method: (maneuver, gear, t_enter_s, delay_s or nan), missed first."""
+    rows = [
+        (r.maneuver, e.location, e.t_enter_s, e.delay_s) for r in variant.records for e in r.metrics[method].engagements
+    ]
+    rows.sort(key=lambda x: (0 if x[3] != x[3] else 1, -(x[3] if x[3] == x[3] else 0.0)))
+    return rows[:n]
 
 
 def main(args: argparse.Namespace) -> int:
@@ -70,9 +118,13 @@ def main(args: argparse.Namespace) -> int:
     vehicle = load_vehicle(args.vehicle or DEFAULT_VEHICLE)
     methods = _methods(args.methods)
     specs = _specs(args.suite, args.seed)
+    tuning = _tuning(args.set, methods)
 
     def make(m: str) -> Any:
-        return registry.make_estimator(m, vehicle, period_s=runner.PERIOD_S)
+        return registry.make_estimator(m, vehicle, tuning.get(m), period_s=runner.PERIOD_S)
+
+    for m in methods:
+        make(m)  # fail early on a bad --set
 
     def progress(msg: str) -> None:
         if not args.quiet:
@@ -107,7 +159,23 @@ def main(args: argparse.Namespace) -> int:
             ["paper-launch"], args.seed, methods, make, sim.simulate, vehicle, keep=lambda run: True
         )
         launch = extra.records[0]
-    extra_doc: dict[str, Any] = {"vehicle": vehicle.name, "methods_list": methods}
+    extra_doc: dict[str, Any] = {"vehicle": vehicle.name}
+    if tuning:
+        extra_doc["tuning"] = tuning
+    if args.details:
+        extra_doc["engagement_details"] = {
+            m: [
+                {
+                    "maneuver": r.maneuver,
+                    "location": e.location,
+                    "t_enter_s": round(e.t_enter_s, 3),
+                    "delay_ms": None if e.missed else round(1000 * e.delay_s, 1),
+                }
+                for r in variants[0].records
+                for e in r.metrics[m].engagements
+            ]
+            for m in methods
+        }
     if launch is not None and "paper" in launch.metrics:
         pm = runner.M.summarize([launch.metrics["paper"]])
         extra_doc["paper_launch"] = {
@@ -135,6 +203,11 @@ def main(args: argparse.Namespace) -> int:
     if args.robustness:
         print()
         print(tables.text_table(tables.rows(doc, "robustness"), "variant"))
+    for m in methods if args.worst > 0 else []:
+        print(f"\nslowest engagements, {m}:")
+        for man, loc, t_enter, d in _worst(variants[0], m, args.worst):
+            delay = "missed" if d != d else f"{1000 * d:.0f} ms"
+            print(f"  {man:<20} gear {loc:>2}  t_enter {t_enter:7.3f} s  {delay}")
     pl = doc.get("paper_launch")
     if pl:
         worst = "-" if pl["worst_delay_ms"] is None else f"{pl['worst_delay_ms']:.0f} ms"

@@ -1,17 +1,184 @@
-"""`gearcan demo`: not implemented yet."""
+"""`gearcan demo` (what `make demo` runs): the gateway daemon on python-can's virtual bus, in one process, with the
+validation plant playing the ECUs in real time; a live line every 100 ms and the delays per engagement at the end."""
 
 from __future__ import annotations
 
 import argparse
+import math
+import sys
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
 
-from gearcan.errors import GearcanError
-
-HELP = "(demo: not implemented yet)"
+HELP = "live demo: the plant plays the ECUs on a virtual bus, the gateway identifies the gear (no set-up)"
+DEFAULT_MANEUVERS = ("paper-launch", "upshift-1-5", "downshift-5-1", "reverse-park")
+GAP_S = 0.5
+"""Silence between two maneuvers (the ECUs 'restart': the gateway reports input timeout, then re-initialises)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    parser.add_argument(
+        "--maneuver",
+        action="append",
+        metavar="NAME",
+        help=f"maneuver(s) to play, repeatable (default: {', '.join(DEFAULT_MANEUVERS)})",
+    )
+    parser.add_argument("--speed", type=float, default=1.0, help="time scale: 2 plays twice as fast (default 1)")
+    parser.add_argument("--duration", type=float, default=None, help="stop after this much simulated time [s]")
+    parser.add_argument("--seed", type=int, default=0, help="plant seed (default 0)")
+    parser.add_argument("--config", type=Path, default=None, help="gateway config (default config/demo.yaml)")
+    parser.add_argument("--quiet", action="store_true", help="no live lines, only the summary")
 
 
 def main(args: argparse.Namespace) -> int:
-    raise GearcanError("demo is not implemented yet")
+    import can
+    import cantools
+    import numpy as np
+
+    from gearcan.bench.metrics import score_run
+    from gearcan.canio.encoder import Status, location_of_code
+    from gearcan.canio.simtraffic import messages_from_run
+    from gearcan.config.service import load_service_config
+    from gearcan.core.types import location_name
+    from gearcan.errors import GearcanError
+    from gearcan.service.build import build_gateway
+    from gearcan.service.daemon import Daemon
+    from gearcan.service.logsetup import setup_logging
+    from gearcan.service.player import Player
+    from gearcan.service.sdnotify import SdNotifier
+    from gearcan.service.signals import SignalFlags
+    from gearcan.sim import named_maneuvers, simulate
+
+    repo = Path(__file__).resolve().parents[2]
+    config = args.config or repo / "config" / "demo.yaml"
+    if args.speed <= 0 or not math.isfinite(args.speed):
+        raise GearcanError(f"--speed must be > 0, got {args.speed}")
+    names = args.maneuver or list(DEFAULT_MANEUVERS)
+    known = named_maneuvers()
+    for n in names:
+        if n not in known:
+            raise GearcanError(f"unknown maneuver {n!r} (known: {', '.join(known)})")
+
+    cfg = load_service_config(config)
+    channel = f"gearcan-demo-{time.monotonic_ns()}"
+    cfg = replace(cfg, bus=replace(cfg.bus, interface="virtual", channel=channel))
+    setup_logging("warning")
+    gw = build_gateway(cfg)
+    out_msg = cantools.database.load_file(str(cfg.output.dbc)).get_message_by_name(cfg.output.message)
+    out_id = gw.encoder.spec.frame_id
+
+    # the plant: maneuvers one after the other, GAP_S of silence in between
+    segments = []
+    msgs: list[can.Message] = []
+    offset = 0.0
+    for n in names:
+        run = simulate(n, seed=args.seed)
+        seg_msgs = sorted(messages_from_run(run), key=lambda m: m.timestamp)
+        for m in seg_msgs:
+            m.timestamp += offset
+        segments.append((n, offset, float(run.duration_s), run))
+        msgs.extend(seg_msgs)
+        offset += float(run.duration_s) + GAP_S
+    if args.duration is not None:
+        msgs = [m for m in msgs if m.timestamp <= args.duration]
+        segments = [s for s in segments if s[1] < args.duration]
+    t_end = msgs[-1].timestamp if msgs else 0.0
+
+    def truth_at(t: float) -> tuple[str, int | None]:
+        for n, off, dur, run in segments:
+            if off <= t <= off + dur:
+                return n, int(run.truth.location_at(np.array([t - off]))[0])
+        return "-", None
+
+    # the gateway, the ECUs and an independent reader of the output frame, all on one virtual channel
+    daemon = Daemon(gw, notifier=SdNotifier({}), flags=SignalFlags(), time_scale=args.speed)
+    th = threading.Thread(target=daemon.run, name="gearcan-gateway", daemon=True)
+    ecu = can.Bus(interface="virtual", channel=channel, ignore_config=True, preserve_timestamps=True)
+    reader = can.Bus(
+        interface="virtual",
+        channel=channel,
+        ignore_config=True,
+        can_filters=[{"can_id": out_id, "can_mask": 0x1FFFFFFF, "extended": gw.encoder.spec.is_extended_id}],
+    )
+    received: list[tuple[float, dict[str, int]]] = []
+    th.start()
+    if not daemon.ready.wait(10):
+        raise GearcanError("the gateway did not start")
+    player = Player(ecu, msgs, time_scale=args.speed)
+    print(
+        f"gearcan demo: {', '.join(n for n, *_ in segments)} ({t_end:.1f} s simulated, speed x{args.speed:g}); "
+        f"output 0x{out_id:X} every {gw.encoder.spec.period_s * 1000:.0f} ms, estimator {gw.pipeline.estimator.name}"
+    )
+    if not args.quiet:
+        print(f"{'t [s]':>7}  {'maneuver':<16} {'true':>4}  {'gear':>4}  {'status':<13} {'conf':>4}")
+    player.start()
+    next_line = 0.0
+    try:
+        while player.is_alive() or reader_pending(reader):
+            msg = reader.recv(0.05)
+            if msg is None:
+                if not player.is_alive():
+                    break
+                continue
+            if player.t_start is None:
+                continue
+            t_sim = (time.monotonic() - player.t_start) * args.speed + (msgs[0].timestamp if msgs else 0.0)
+            sig = out_msg.decode(bytes(msg.data), decode_choices=False)
+            received.append((t_sim, {k: int(v) for k, v in sig.items()}))
+            if not args.quiet and t_sim >= next_line:
+                next_line = t_sim + 0.1
+                name, true_loc = truth_at(t_sim)
+                loc = location_of_code(int(sig["Gear"]))
+                st = Status(int(sig["Status"])).name.lower()
+                print(
+                    f"{t_sim:7.2f}  {name:<16} {location_name(true_loc) if true_loc is not None else '-':>4}  "
+                    f"{location_name(loc) if loc is not None else 'n/a':>4}  {st:<13} {int(sig['Confidence']):>3}%",
+                    flush=True,
+                )
+    except KeyboardInterrupt:
+        player.stop()
+    finally:
+        player.stop()
+        player.join(2)
+        daemon.flags.stop.set()
+        th.join(3)
+        reader.shutdown()
+        ecu.shutdown()
+
+    # summary: identification delay per engagement, from the decoded output frames
+    print()
+    print(f"{'maneuver':<16} {'gear':>4} {'engaged at':>10} {'delay':>9}")
+    all_delays = []
+    missed = 0
+    for n, off, dur, run in segments:
+        sel = [(t - off, s) for t, s in received if off <= t <= off + dur]
+        if not sel:
+            continue
+        t_out = np.array([t for t, _ in sel])
+        loc = np.array([location_of_code(s["Gear"]) or 0 for _, s in sel], dtype=np.int8)
+        valid = np.array([s["Status"] in (Status.VALID, Status.DEGRADED) for _, s in sel])
+        m = score_run(run.truth.t_s, run.truth.location, run.truth.lever, t_out, loc, valid)
+        for e in m.engagements:
+            d = e.delay_s
+            ok = not math.isnan(d)
+            all_delays.extend([d] if ok else [])
+            missed += not ok
+            print(
+                f"{n:<16} {location_name(e.location):>4} {e.t_enter_s:9.2f}s {f'{d * 1000:.0f} ms' if ok else 'missed':>9}"
+            )
+    if all_delays:
+        a = np.array(all_delays) * 1000
+        print(
+            f"\n{len(all_delays) + missed} engagements: delay p50 {np.percentile(a, 50):.0f} ms, "
+            f"max {a.max():.0f} ms, {int((a <= 250).sum())} within 250 ms, {missed} missed; "
+            f"{len(received)} output frames, ticks not sent {daemon.stats.ticks_missed}"
+        )
+    else:
+        print(f"\nno engagement identified ({missed} missed); {len(received)} output frames")
+    sys.stdout.flush()
+    return 0
+
+
+def reader_pending(bus) -> bool:
+    return False

@@ -1,17 +1,101 @@
-"""`gearcan sim`: not implemented yet."""
+"""`gearcan sim`: HIL bench: the validation plant's ECU frames onto a bus, gearcan's output scored against the truth."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+from pathlib import Path
 
-from gearcan.errors import GearcanError
-
-HELP = "(sim: not implemented yet)"
+HELP = "HIL bench: play the validation plant onto a CAN bus and score gearcan's output frames against the truth"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    pass
+    from can.cli import add_bus_arguments
+
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--maneuver", metavar="NAME", help="one maneuver (see --list)")
+    what.add_argument("--suite", choices=("quick", "full"), help="a maneuver suite, one after the other")
+    what.add_argument("--list", action="store_true", help="list the maneuvers and exit")
+    parser.add_argument("--config", metavar="CFG", help="gearcan config: output frame (DBC, ID), bus when no -i")
+    parser.add_argument("--seed", type=int, default=0, help="plant seed (default 0)")
+    parser.add_argument("--speed", type=float, default=1.0, metavar="X", help="play X times faster than real time")
+    parser.add_argument("--gap", type=float, default=1.0, metavar="S", help="silence between maneuvers [s]")
+    parser.add_argument("--record", metavar="LOG", help="write the ECU frames (format from the suffix) + LOG.truth.csv")
+    parser.add_argument("--dry-run", action="store_true", help="simulate (and --record) only, open no bus")
+    parser.add_argument("--json", metavar="FILE", help="write the final metrics as JSON")
+    parser.add_argument("--quiet", action="store_true", help="no live lines")
+    add_bus_arguments(parser, group_title="bus arguments (as can.player)")
 
 
 def main(args: argparse.Namespace) -> int:
-    raise GearcanError("sim is not implemented yet")
+    from gearcan.errors import GearcanError
+    from gearcan.sim import named_maneuvers, simulate, suite
+
+    if args.list:
+        print("\n".join(named_maneuvers()))
+        return 0
+    if args.speed <= 0:
+        raise GearcanError("--speed must be > 0")
+    if args.maneuver:
+        if args.maneuver not in named_maneuvers():
+            raise GearcanError(f"unknown maneuver {args.maneuver!r} (known: {', '.join(named_maneuvers())})")
+        specs: list = [args.maneuver]
+    else:
+        specs = list(suite(args.suite, seed=args.seed))
+    runs = [simulate(s, seed=args.seed) for s in specs]
+    names = [r.maneuver for r in runs]
+    from gearcan.tools.hil import OutputReader, concatenate, live_line, results_table, run_bench, write_recording
+
+    if args.record:
+        msgs, offsets = concatenate(runs, args.gap)
+        truth = write_recording(runs, offsets, Path(args.record), msgs)
+        print(f"recorded {len(msgs)} frames of {len(runs)} maneuver(s) to {args.record} (truth: {truth})", file=sys.stderr)
+    if args.dry_run:
+        return 0
+    if not args.config:
+        raise GearcanError("--config CFG is needed to know gearcan's output frame (output.dbc, output.id)")
+    from gearcan.canio.encoder import OutputEncoder
+    from gearcan.config.service import load_service_config
+    from gearcan.tools.busopts import open_bus
+
+    cfg = load_service_config(args.config)
+    out = cfg.output
+    encoder = OutputEncoder(out.dbc, out.message, out.frame_id, out.period_ms, out.data_id, cfg.source.name)
+    reader = OutputReader(encoder)
+    total = sum(r.duration_s for r in runs) + args.gap * (len(runs) - 1)
+    print(
+        f"HIL: {len(runs)} maneuver(s), {total:.1f} s of plant time at {args.speed:g}x; listening for "
+        f"0x{reader.frame_id:X} {encoder.message.name}",
+        file=sys.stderr,
+    )
+
+    def live(t_s: float, truth: int, s, h) -> None:
+        if not args.quiet:
+            print(live_line(t_s, truth, s, h), flush=True)
+
+    with open_bus(args, cfg) as bus:
+        hil, summary = run_bench(
+            bus, runs, names, reader, speed=args.speed, gap_s=args.gap, period_s=encoder.spec.period_s, on_live=live
+        )
+    print(results_table(hil))
+    w = summary["within_250ms"]
+    d = summary["delay_ms"]
+    print(
+        f"total: {summary['engagements']} engagements, within 250 ms {('-' if w is None else f'{w:.3f}')}, "
+        f"delay p90 {d.get('p90')} ms, max {d.get('max')} ms, missed {summary['missed']}, "
+        f"wrong-gear {summary['wrong_gear_fraction']}, {summary['outputs']} output frames "
+        f"({summary['e2e_errors']} E2E errors)"
+    )
+    if summary["outputs"] == 0:
+        print("warning: no gearcan output frame was received: is the daemon running on this bus?", file=sys.stderr)
+    if args.json:
+        per = {h.name: _per(h) for h in hil}
+        Path(args.json).write_text(json.dumps({"summary": summary, "maneuvers": per}, indent=2) + "\n")
+    return 0 if summary["outputs"] else 1
+
+
+def _per(h) -> dict:
+    from gearcan.bench.metrics import summarize
+
+    return summarize([h.metrics]) if h.metrics is not None else {}

@@ -31,11 +31,11 @@ def _describe(value: Any) -> str:
 class _Node:
     """A mapping being validated: every read names its key path; ``done()`` rejects keys nobody read."""
 
-    def __init__(self, data: Any, path: str, source: str) -> None:
+    def __init__(self, data: Any, path: str, source: str, int_keys: bool = False) -> None:
         if not isinstance(data, Mapping):
             raise ConfigError(path or "(top level)", f"{_describe(data)} is not a mapping", source)
         for key in data:
-            if not isinstance(key, str):
+            if not isinstance(key, str) and not (int_keys and isinstance(key, int) and not isinstance(key, bool)):
                 raise ConfigError(path or "(top level)", f"key {_describe(key)} is not a string", source)
         self.data = data
         self.path = path
@@ -84,7 +84,9 @@ class _Node:
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, f"{_describe(value)} is not an integer")
         if (lo is not None and value < lo) or (hi is not None and value > hi):
-            raise self.error(name, f"{value} is not in [{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]")
+            raise self.error(
+                name, f"{value} is not in [{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
+            )
         return value
 
     def float(
@@ -101,11 +103,11 @@ class _Node:
             raise self.error(name, f"{value} is not <= {hi}")
         return float(value)
 
-    def node(self, name: str, required: bool = False) -> _Node | None:
+    def node(self, name: str, required: bool = False, int_keys: bool = False) -> _Node | None:
         value = self.raw(name, _REQUIRED if required else None)
         if value is None:
             return None
-        return _Node(value, self.key(name), self.source)
+        return _Node(value, self.key(name), self.source, int_keys)
 
     def list(self, name: str, default: Any = _REQUIRED) -> Any:
         value = self.raw(name, default)
@@ -281,6 +283,11 @@ class RuntimeConfig:
     reconnect_max_s: float = 5.0
     status_interval_s: float = 1.0
     """STATUS= update period for systemd."""
+    realtime_priority: int = 0
+    """1..99: run the loop and reader threads SCHED_FIFO at this priority (0: normal scheduling). Needs
+    CAP_SYS_NICE or, better, systemd's CPUSchedulingPolicy=fifo in the unit."""
+    switch_interval_s: float = 0.001
+    """sys.setswitchinterval: how soon a thread waiting for the GIL (the loop) gets it from a busy one."""
 
 
 @dataclass(frozen=True)
@@ -330,8 +337,10 @@ def _parse_bus(node: _Node) -> BusConfig:
             if reserved in extra_node.data:
                 raise extra_node.error(reserved, "is set by gearcan; use bus.interface/bus.channel")
         extra = tuple(sorted(extra_node.data.items()))
+    import can.interfaces
+
     cfg = BusConfig(
-        interface=node.str("interface"),
+        interface=node.str("interface", choices=tuple(sorted(can.interfaces.VALID_INTERFACES))),
         channel=channel,
         bitrate=node.int("bitrate", None, lo=1000, hi=20_000_000),
         fd=node.bool("fd", False),
@@ -375,14 +384,14 @@ def _parse_user_signal(node: _Node) -> UserSignal:
 
 
 def _parse_values(node: _Node, name: str, default: dict[int, float], allowed: tuple[float, ...] | None) -> Any:
-    sub = node.node(name)
+    sub = node.node(name, int_keys=True)
     if sub is None:
         return tuple(sorted(default.items()))
     out: dict[int, float] = {}
     for key, value in sub.data.items():
         sub._used.add(key)
         try:
-            raw = int(key, 0)
+            raw = key if isinstance(key, int) else int(key, 0)
         except ValueError:
             raise sub.error(key, f"{_describe(key)} is not an integer raw value") from None
         if isinstance(value, bool) or not isinstance(value, (int, float, str)):
@@ -557,6 +566,8 @@ def parse_service_config(data: Any, source: Path) -> ServiceConfig:
             reconnect_min_s=rt_node.float("reconnect_min_s", 0.1, lo=0.001, hi=60.0),
             reconnect_max_s=rt_node.float("reconnect_max_s", 5.0, lo=0.001, hi=600.0),
             status_interval_s=rt_node.float("status_interval_s", 1.0, lo=0.05, hi=60.0),
+            realtime_priority=rt_node.int("realtime_priority", 0, lo=0, hi=99),
+            switch_interval_s=rt_node.float("switch_interval_s", 0.001, lo=0.0001, hi=0.1),
         )
         if runtime.reconnect_max_s < runtime.reconnect_min_s:
             raise rt_node.error("reconnect_max_s", f"{runtime.reconnect_max_s} is not >= reconnect_min_s")

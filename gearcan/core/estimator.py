@@ -31,8 +31,13 @@ class Estimator(Protocol):
         omega_w_rad_s: float,
         T_e_Nm: float = float("nan"),
         clutch_pressed: float = float("nan"),
+        reverse: float = float("nan"),
     ) -> Estimate:
-        """Process one sample (timestamps from the data, never the wall clock); O(1), never raises."""
+        """Process one sample (timestamps from the data, never the wall clock); O(1), never raises.
+
+        ``clutch_pressed`` (1 pressed, 0 released) and ``reverse`` (1 moving backwards / reverse light on, 0 forwards)
+        are the plant's optional discrete outputs psi; NaN when unknown.
+        """
 
     def run(self, inputs: Inputs) -> BatchEstimate:
         """Process a whole recording at once (vectorised); equal to ``reset`` + ``step`` on every row."""

@@ -17,6 +17,7 @@ import numpy as np
 from .decision import HysteresisDebounce
 from .gate import GateLimits, SampleGate, gate_batch
 from .identification import IdentificationLogic
+from .psi import allowed_by_direction, allowed_row
 from .residuals import ResidualBank
 from .types import BatchEstimate, Estimate, Inputs, N, Validity
 from .vehicle import Vehicle
@@ -28,13 +29,16 @@ class PaperTuning:
 
     ``poles_rad_s``: continuous-time observer poles s_j (discrete poles exp(s_j T)); about 40-90 ms time constants:
     fast enough to settle well inside 250 ms, slow enough not to amplify the 0.25 rpm / 0.01 km/h quantisation.
-    ``eps_low_rad_s`` / ``eps_high_rad_s``: relay thresholds on ||r~_i|| (rad/s of crank speed).
+    ``eps_low`` / ``eps_high``: relay thresholds on the relative residual ||r~_i|| / max(omega_e, omega_ref):
+    a ratio error (tire radius, wear: a few %) gives a residual proportional to the speed, so a relative threshold
+    means the same at every speed and in every gear. ``omega_ref_rad_s`` keeps it finite near standstill.
     ``t_delay_s``: the debounce time. ``warmup_s``: output INITIALISING after a restart.
     """
 
     poles_rad_s: tuple[float, ...] = (-12.0, -16.0, -20.0, -24.0)
-    eps_low_rad_s: float = 1.5
-    eps_high_rad_s: float = 3.0
+    eps_low: float = 0.10
+    eps_high: float = 0.20
+    omega_ref_rad_s: float = 80.0
     t_delay_s: float = 0.036
     warmup_s: float = 0.120
     limits: GateLimits = GateLimits()
@@ -55,7 +59,7 @@ class PaperObserver:
         self.bank = ResidualBank(vehicle, self.period_s, tuple(t.poles_rad_s))
         self.debounce_samples = int(round(t.t_delay_s / self.period_s))
         self.warmup_samples = int(math.ceil(t.warmup_s / self.period_s - 1e-9))
-        self.decision = HysteresisDebounce(len(self.gears), t.eps_low_rad_s, t.eps_high_rad_s, self.debounce_samples)
+        self.decision = HysteresisDebounce(len(self.gears), t.eps_low, t.eps_high, self.debounce_samples)
         self.logic = IdentificationLogic(self.gears)
         self.gate = SampleGate(t.limits, require_torque=self.requires_torque)
         self._nan_norms = (math.nan,) * len(self.gears)
@@ -74,6 +78,7 @@ class PaperObserver:
         omega_w_rad_s: float,
         T_e_Nm: float = math.nan,
         clutch_pressed: float = math.nan,
+        reverse: float = math.nan,
     ) -> Estimate:
         try:
             validity, restart = self.gate.check(t_s, omega_e_rad_s, omega_w_rad_s, T_e_Nm)
@@ -85,12 +90,17 @@ class PaperObserver:
                 self.decision.reset()
                 self._warm = 0
             norms = self.bank.step(T_e_Nm, omega_e_rad_s, omega_w_rad_s)
+            norms /= max(omega_e_rad_s, self.tuning.omega_ref_rad_s)
             norms_t = tuple(norms.tolist())
             if self._warm < self.warmup_samples:
                 self._warm += 1
                 self.logic.step_mask(0, evaluated=False)
                 return Estimate(t_s, N, Validity.INITIALISING, 0, norms_t, 0.0)
-            mask = self.logic.mask(self.decision.step(norms))
+            sig = self.decision.step(norms)
+            allowed = allowed_row(self.gears, reverse)
+            if allowed is not None:
+                sig &= allowed
+            mask = self.logic.mask(sig)
             low = self.gate.low_speed(omega_e_rad_s, omega_w_rad_s)
             loc = self.logic.step_mask(mask, evaluated=True, low_speed=low)
             return Estimate(t_s, loc, Validity.LOW_SPEED if low else Validity.OK, mask, norms_t, 1.0)
@@ -113,6 +123,7 @@ class PaperObserver:
         for a, b in zip(bounds[:-1], bounds[1:], strict=True):
             seg = ia[a:b]
             norms[seg] = self.bank.run_segment(Te[seg], we[seg], ww[seg])
+            norms[seg] /= np.maximum(we[seg], self.tuning.omega_ref_rad_s)[:, None]
             validity[seg[:W]] = Validity.INITIALISING
             dec_rows.append(seg[W:])
         rows = np.concatenate(dec_rows) if dec_rows else np.zeros(0, dtype=np.int64)
@@ -124,6 +135,8 @@ class PaperObserver:
             pos += r.size
         sig = np.zeros((n, G), dtype=bool)
         sig[rows] = self.decision.run(norms[rows], restart)
+        if inputs.reverse is not None:
+            sig &= allowed_by_direction(self.gears, inputs.reverse)
         evaluated = np.zeros(n, dtype=bool)
         evaluated[rows] = True
         low = g.low_speed & evaluated

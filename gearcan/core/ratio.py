@@ -5,6 +5,9 @@
     candidate = the gear with the smallest e_i if e_i <= ``window_log`` else N; N below the minimum speeds
     output    = the candidate once it has been the candidate for ``confirm_s`` (debounce), else the previous output
 
+With a clutch pedal switch, pressed means N at once (as production gear displays do); with a known direction
+(psi ``reverse``), R or the forward gears are excluded.
+
 Same interface, input gate and validity rules as the paper observer, so every benchmark compares both.
 """
 
@@ -17,6 +20,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from .gate import GateLimits, SampleGate, gate_batch
+from .psi import allowed_by_direction, allowed_row
 from .types import BatchEstimate, Estimate, FloatArray, Inputs, N, Validity
 from .vehicle import Vehicle
 
@@ -76,6 +80,7 @@ class RatioEstimator:
         omega_w_rad_s: float,
         T_e_Nm: float = math.nan,
         clutch_pressed: float = math.nan,
+        reverse: float = math.nan,
     ) -> Estimate:
         nan_norms = (math.nan,) * len(self.gears)
         try:
@@ -90,13 +95,20 @@ class RatioEstimator:
             self._we = a * self._we + (1.0 - a) * omega_e_rad_s
             self._ww = a * self._ww + (1.0 - a) * omega_w_rad_s
             e = self._errors(np.array([self._we]), np.array([self._ww]))[0]
+            allowed = allowed_row(self.gears, reverse)
+            if allowed is not None:
+                e = np.where(allowed, e, np.inf)
             low = self.gate.low_speed(self._we, self._ww)
             j = int(np.argmin(e))
             cand = N if (low or not e[j] <= self.tuning.window_log) else self.gears[j]
-            self._run = self._run + 1 if cand == self._cand else 1
-            self._cand = cand
-            if self._run == self.confirm_samples + 1 or self.confirm_samples == 0:
-                self._out = cand
+            if clutch_pressed > 0.5:  # NaN compares False
+                self._cand, self._run, self._out = N, 1, N
+                cand = N
+            else:
+                self._run = self._run + 1 if cand == self._cand else 1
+                self._cand = cand
+                if self._run == self.confirm_samples + 1 or self.confirm_samples == 0:
+                    self._out = cand
             mask = (1 << j) if cand != N else 0
             out = N if low else self._out
             return Estimate(t_s, out, Validity.LOW_SPEED if low else Validity.OK, mask, tuple(e.tolist()), 1.0)
@@ -126,6 +138,8 @@ class RatioEstimator:
         signatures = np.zeros(n, dtype=np.int64)
         if ia.size:
             e = self._errors(wef[ia], wwf[ia])
+            if inputs.reverse is not None:
+                e = np.where(allowed_by_direction(self.gears, inputs.reverse[ia]), e, np.inf)
             norms[ia] = e
             j = np.argmin(e, axis=1)
             emin = e[np.arange(ia.size), j]
@@ -136,7 +150,11 @@ class RatioEstimator:
             in_window = ~low & (emin <= self.tuning.window_log)
             cand = np.where(in_window, self._gears_arr[j], N)
             signatures[ia] = np.where(in_window, np.left_shift(1, j), 0)
-            out = self._debounce(cand, ia, g.accepted, g.segment_start)
+            clutch = inputs.clutch_pressed
+            with np.errstate(invalid="ignore"):
+                pressed = clutch[ia] > 0.5 if clutch is not None else np.zeros(ia.size, dtype=bool)
+            cand = np.where(pressed, N, cand)
+            out = self._debounce(cand, ia, g.segment_start, pressed)
             location[ia] = np.where(low, N, out)
             validity[ia[low]] = Validity.LOW_SPEED
         return BatchEstimate(
@@ -149,20 +167,22 @@ class RatioEstimator:
             confidence=np.where(g.accepted, 1.0, 0.0),
         )
 
-    def _debounce(self, cand: np.ndarray, ia: np.ndarray, accepted: np.ndarray, seg_start: np.ndarray) -> np.ndarray:
-        """Output = last candidate that persisted confirm_samples + 1 samples; runs break at rejected samples and
-        segment starts (where the output also falls back to N)."""
+    def _debounce(self, cand: np.ndarray, ia: np.ndarray, seg_start: np.ndarray, pressed: np.ndarray) -> np.ndarray:
+        """Output = last candidate that persisted confirm_samples + 1 samples; runs break at rejected samples,
+        segment starts and clutch-pressed samples (where the output also falls back to N)."""
         m = cand.size
         k = np.arange(m)
         # a rejected sample between two accepted ones breaks the run and resets the output (as in ``step``)
         broken = np.zeros(m, dtype=bool)
         broken[0] = True
         broken[1:] = (np.diff(ia) > 1) | seg_start[ia[1:]]
+        broken |= pressed
         change = broken.copy()
         change[1:] |= cand[1:] != cand[:-1]
         run_start = np.maximum.accumulate(np.where(change, k, 0))
         run_len = k - run_start + 1
         confirm = run_len == self.confirm_samples + 1 if self.confirm_samples else np.ones(m, dtype=bool)
+        confirm &= ~pressed
         # forward fill the last confirmation or break; a break means N until the next confirmation
         last = np.maximum.accumulate(np.where(confirm | broken, k, -1))
         return np.where(confirm[last], cand[last], N).astype(np.int8)

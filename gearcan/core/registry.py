@@ -8,6 +8,7 @@ from typing import Any
 
 from gearcan.errors import ConfigError
 
+from .bayes import BayesEstimator, BayesTuning
 from .estimator import Estimator
 from .gate import GateLimits
 from .paper import PaperObserver, PaperTuning
@@ -17,6 +18,7 @@ from .vehicle import Vehicle
 METHODS: dict[str, tuple[type[Any], type[Any]]] = {
     "paper": (PaperObserver, PaperTuning),
     "ratio": (RatioEstimator, RatioTuning),
+    "bayes": (BayesEstimator, BayesTuning),
 }
 DEFAULT_METHOD = "paper"
 

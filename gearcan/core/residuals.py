@@ -113,24 +113,39 @@ class ResidualBank:
         return norms
 
     # ------------------------------------------------------------------ batch
-    def run_segment(self, T_e_Nm: FloatArray, omega_e_rad_s: FloatArray, omega_w_rad_s: FloatArray) -> FloatArray:
-        """Scaled residual norms (n, G) of one contiguous segment, starting from a restart at its first sample."""
+    def run_segment(
+        self, T_e_Nm: FloatArray, omega_e_rad_s: FloatArray, omega_w_rad_s: FloatArray, chunk: int = 4096
+    ) -> FloatArray:
+        """Scaled residual norms (n, G) of one contiguous segment, starting from a restart at its first sample.
+
+        Each generator's modes w = V^-1 z are first-order recursions w[k+1] = lambda w[k] + x[k] (``lfilter``),
+        processed in cache-sized chunks with the filter state carried over.
+        """
         n = T_e_Nm.shape[0]
         G = len(self.gears)
+        norms = np.empty((n, G))
         if n == 0:
-            return np.empty((0, G))
-        v = np.stack([T_e_Nm, omega_e_rad_s, omega_w_rad_s])  # (3, n)
+            return norms
         z0 = np.array([0.0, omega_e_rad_s[0], omega_w_rad_s[0], 0.0])
-        x = self._Vinv_G.reshape(4 * G, 3) @ v  # (4G, n) modal inputs of every generator
-        w0 = (self._Vinv @ z0).reshape(4 * G)
+        VG = self._Vinv_G.reshape(4 * G, 3)
         lam = self._lam.reshape(4 * G)
-        w = np.empty_like(x)
-        for m in range(4 * G):
-            w[m], _ = lfilter([0.0, 1.0], [1.0, -lam[m]], x[m], zi=[w0[m]])
-        norms = np.empty((G, n))
-        for j in range(G):
-            zhat = np.real(self._CV[j] @ w[4 * j : 4 * j + 4])  # (2, n): predicted omega_e, omega_w
-            r_e = zhat[0] - omega_e_rad_s
-            r_w = (zhat[1] - omega_w_rad_s) * self.inv_tau[j]
-            np.sqrt(r_e * r_e + r_w * r_w, out=norms[j])
-        return norms.T
+        zi = (self._Vinv @ z0).reshape(4 * G, 1)
+        a = np.stack([np.ones(4 * G), -lam], axis=1)
+        for c0 in range(0, n, chunk):
+            c1 = min(n, c0 + chunk)
+            v = np.stack([T_e_Nm[c0:c1], omega_e_rad_s[c0:c1], omega_w_rad_s[c0:c1]])
+            x = VG @ v  # (4G, m) modal inputs of every generator
+            w = np.empty_like(x)
+            for m in range(4 * G):
+                w[m], zi[m] = lfilter(_B_DELAY, a[m], x[m], zi=zi[m])
+            ye, yw = v[1], v[2]
+            for j in range(G):
+                zhat = np.real(self._CV[j] @ w[4 * j : 4 * j + 4])  # (2, m): predicted omega_e, omega_w
+                r_e = zhat[0] - ye
+                r_w = (zhat[1] - yw) * self.inv_tau[j]
+                norms[c0:c1, j] = np.sqrt(r_e * r_e + r_w * r_w)
+        return norms
+
+
+_B_DELAY = np.array([0.0, 1.0])
+"""Numerator of w[k] = lambda w[k-1] + x[k-1]: a one-sample delay."""

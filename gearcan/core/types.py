@@ -70,7 +70,8 @@ class Estimate:
 
     ``location`` is N whenever ``validity`` is not valid, so a consumer that forgets to check ``valid`` never sees a
     wrong gear. ``signatures`` is a bitmask over ``gears`` (bit j set when r_{gears[j]} is true).
-    ``residual_norms`` holds the scaled ||r~_i|| in rad/s (crank-equivalent), one per gear, NaN when not computed.
+    ``residual_norms`` holds the estimator's per-gear evidence, NaN when not computed: for the observers the relative
+    residual ||r~_i|| / max(omega_e, omega_ref) (dimensionless), for the ratio method |ln(ratio / tau_i)|.
     ``confidence`` is the estimator's probability that ``location`` is right, in [0, 1] (0 when invalid).
     """
 

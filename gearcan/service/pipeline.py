@@ -109,7 +109,6 @@ class Pipeline:
         self._sig_bits = signature_bits(tuple(estimator.gears))
         self._shadow: Estimator | None = None
         self._shadow_since = 0.0
-        self._torque_required = bool(self.specs[ENGINE_TORQUE] and self.specs[ENGINE_TORQUE].required)
         self._required = [s.index for s in decoder.specs if s.required]
         self._timeout = [s.timeout_s if s is not None else math.inf for s in self.specs]
 
@@ -251,8 +250,6 @@ class Pipeline:
             for i in _STATUS_OPTIONAL:
                 if self.specs[i] is not None and mask >> i & 1:
                     return Status.DEGRADED
-            if self.specs[ENGINE_TORQUE] is not None and mask >> ENGINE_TORQUE & 1:
-                return Status.DEGRADED  # torque configured, optional for this estimator, and missing
             return Status.VALID
         if v == Validity.INITIALISING:
             return Status.INITIALISING

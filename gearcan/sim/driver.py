@@ -45,6 +45,7 @@ class Driver:
         self.engaged = 0
         self.locked = False
         self._ramps: dict[str, tuple[float, float, float, float]] = {}
+        self._lug_ticks = 0
 
     # --- commands ----------------------------------------------------------------------------------------------
     def set(self, name: str, target: float, ramp_s: float = 0.0) -> None:
@@ -54,6 +55,10 @@ class Driver:
             setattr(self, name, float(target))
         else:
             self._ramps[name] = (float(getattr(self, name)), float(target), self.t, self.t + ramp_s)
+
+    def cancel_ramp(self, name: str) -> None:
+        """Stop a running ramp of ``name`` (the script sets the pedal directly from now on)."""
+        self._ramps.pop(name, None)
 
     def update_ramps(self) -> None:
         """Advance the pedal ramps to the current time ``t``."""
@@ -68,16 +73,27 @@ class Driver:
                 setattr(self, name, a + (b - a) * max(f, 0.0))
 
     # --- building blocks (generators) --------------------------------------------------------------------------
+    def _stall_guard(self) -> None:
+        """A driver's reflex: clutch in when the engine lugs towards a stall in gear."""
+        if self.engaged != 0 and self.rpm < 380.0 and self.clutch < 0.5:
+            self._lug_ticks += 1
+            if self._lug_ticks >= 5 and "clutch" not in self._ramps:
+                self.set("clutch", 1.0, 0.15)
+        else:
+            self._lug_ticks = 0
+
     def wait(self, seconds: float) -> Script:
         """Hold the commands for ``seconds``."""
         t_end = self.t + seconds - 1e-9
         while self.t < t_end:
+            self._stall_guard()
             yield
 
     def wait_until(self, cond: Callable[[], bool], max_s: float) -> Script:
         """Hold until ``cond()`` or ``max_s`` elapsed."""
         t_end = self.t + max_s - 1e-9
         while self.t < t_end and not cond():
+            self._stall_guard()
             yield
 
     def engage(self, gear: int, max_s: float = 1.5) -> Script:
@@ -91,30 +107,60 @@ class Driver:
         self.set("clutch", 1.0, ramp)
         yield from self.wait(ramp)
 
-    def release(self, release_s: float, throttle: float, bite: float = 0.64, closed: float = 0.2,
-                anti_stall_rpm: float = 950.0, hold_locked_s: float = 0.0) -> Script:
-        """Release the clutch: quickly to the bite point, slowly (``release_s`` times the style) through the
-        engagement zone while the throttle goes to ``throttle``, then fully; the throttle is raised while the rpm
-        sags below ``anti_stall_rpm`` (a driver's anti-stall reflex)."""
+    def release(
+        self,
+        release_s: float,
+        throttle: float,
+        bite: float = 0.64,
+        closed: float = 0.2,
+        anti_stall_rpm: float = 1000.0,
+        hold_locked_s: float = 0.0,
+    ) -> Script:
+        """Release the clutch: quickly to the bite point, then through the engagement zone in about ``release_s``
+        (times the style) while the throttle goes to ``throttle``, then fully once the clutch has locked.
+
+        With ``anti_stall_rpm`` > 0 (launches) the driver behaves like a human: the release pauses (and the pedal
+        comes back a little) while the rpm sags below ``anti_stall_rpm``, and the throttle is raised."""
         s = self.style
         thr = min(1.0, throttle * s.throttle_factor)
         self.set("clutch", bite, 0.12 * s.shift_factor)
+        if anti_stall_rpm > 0:
+            self.set("throttle", thr, 0.3)
         yield from self.wait(0.12 * s.shift_factor)
         slip_s = max(0.03, release_s * s.release_factor)
-        self.set("clutch", closed, slip_s)
-        self.set("throttle", thr, min(slip_s, 0.4))
-        t_end = self.t + slip_s
-        while self.t < t_end - 1e-9:
-            if anti_stall_rpm > 0 and self.rpm < anti_stall_rpm and "throttle" not in self._ramps:
-                self.throttle = min(0.8, self.throttle + 0.02)
+        rate = (bite - closed) / slip_s * self.tick_s
+        if anti_stall_rpm <= 0:
+            self.set("throttle", thr, min(slip_s, 0.4))
+        t_end = self.t + 4.0 * slip_s + 2.0
+        boost = 0.0
+        locked_ticks = 0
+        while self.t < t_end and self.clutch > closed + 1e-9:
+            locked_ticks = locked_ticks + 1 if (self.locked and self.engaged != 0) else 0
+            if locked_ticks >= 3:
+                break
+            if anti_stall_rpm > 0:
+                f = (self.rpm - anti_stall_rpm) / 250.0
+                f = min(1.0, max(-1.5, f))
+                boost = min(0.25, boost + 0.004) if self.rpm < anti_stall_rpm else max(0.0, boost - 0.004)
+                if "throttle" not in self._ramps:
+                    self.throttle = min(0.85, thr + boost)
+            else:
+                f = 1.0
+            self.clutch = min(bite, max(closed, self.clutch - rate * f))
             yield
         self.set("clutch", 0.0, 0.1)
         yield from self.wait(0.1)
         if hold_locked_s > 0:
             yield from self.wait_until(lambda: self.locked, hold_locked_s)
 
-    def launch(self, gear: int = 1, throttle: float = 0.3, release_s: float = 1.0, brake_release_s: float = 0.0,
-               neutral_wait_s: float = 0.0) -> Script:
+    def launch(
+        self,
+        gear: int = 1,
+        throttle: float = 0.3,
+        release_s: float = 1.0,
+        brake_release_s: float = 0.0,
+        neutral_wait_s: float = 0.0,
+    ) -> Script:
         """From rest: clutch in, select ``gear``, release the clutch with throttle (optionally holding the brake
         until the bite point, as in a hill start)."""
         if self.clutch < 0.99:
@@ -123,6 +169,8 @@ class Driver:
             yield from self.wait(neutral_wait_s)
         yield from self.engage(gear)
         yield from self.wait(0.2 * self.style.shift_factor)
+        if self.brake_bar > 0.0 and brake_release_s <= 0.0:
+            brake_release_s = 0.3
         if brake_release_s > 0:
             s = self.style
             self.set("clutch", 0.6, 0.15 * s.shift_factor)
@@ -131,14 +179,21 @@ class Driver:
             self.set("brake_bar", 0.0, brake_release_s)
         yield from self.release(release_s, throttle, hold_locked_s=1.0)
 
-    def accelerate(self, throttle: float, until_rpm: float = 1e9, until_kmh: float = 1e9, max_s: float = 8.0,
-                   ramp_s: float = 0.3) -> Script:
+    def accelerate(
+        self, throttle: float, until_rpm: float = 1e9, until_kmh: float = 1e9, max_s: float = 8.0, ramp_s: float = 0.3
+    ) -> Script:
         """Throttle to ``throttle`` until the rpm or the speed reaches a limit (or ``max_s``)."""
         self.set("throttle", min(1.0, throttle * self.style.throttle_factor), ramp_s)
         yield from self.wait_until(lambda: self.rpm >= until_rpm or self.kmh >= until_kmh, max_s)
 
-    def shift(self, gear: int, release_s: float = 0.5, throttle: float = 0.25, neutral_s: float = 0.25,
-              release_throttle_ramp: bool = True) -> Script:
+    def shift(
+        self,
+        gear: int,
+        release_s: float = 0.5,
+        throttle: float = 0.25,
+        neutral_s: float = 0.25,
+        release_throttle_ramp: bool = True,
+    ) -> Script:
         """A manual shift to ``gear``: throttle off + clutch in, lever through neutral, synchroniser, release the
         clutch (slip phase) while the throttle is reapplied."""
         s = self.style
@@ -149,8 +204,9 @@ class Driver:
         self.lever = 0
         yield from self.wait(neutral_s * s.shift_factor)
         yield from self.engage(gear)
-        yield from self.release(release_s, throttle if release_throttle_ramp else 0.0, anti_stall_rpm=0.0,
-                                hold_locked_s=1.0)
+        yield from self.release(
+            release_s, throttle if release_throttle_ramp else 0.0, anti_stall_rpm=0.0, hold_locked_s=1.0
+        )
 
     def to_neutral(self, release_clutch: bool = True) -> Script:
         """Clutch in, lever to neutral, clutch out (coasting in neutral)."""
@@ -163,8 +219,9 @@ class Driver:
             self.set("clutch", 0.0, 0.3 * self.style.shift_factor)
             yield from self.wait(0.3 * self.style.shift_factor)
 
-    def brake(self, bar: float, until_kmh: float = 0.0, max_s: float = 8.0, ramp_s: float = 0.25,
-              clutch_at_kmh: float = 12.0) -> Script:
+    def brake(
+        self, bar: float, until_kmh: float = 0.0, max_s: float = 8.0, ramp_s: float = 0.25, clutch_at_kmh: float = 12.0
+    ) -> Script:
         """Brake with ``bar`` until the speed falls to ``until_kmh``; presses the clutch below ``clutch_at_kmh``
         (stall avoidance) when a gear is engaged."""
         self.set("throttle", 0.0, 0.1)
@@ -176,6 +233,8 @@ class Driver:
             yield
         if until_kmh <= 0.0:
             yield from self.wait(0.3)
+        else:
+            self.set("brake_bar", 0.0, 0.2)
 
     def stop(self) -> Script:
         """Come to a full stop: brake moderately, clutch in, lever to neutral, release the brake at rest."""

@@ -45,8 +45,11 @@ class PlantVehicle:
     """Dry asphalt peak friction coefficient."""
     relaxation_m: float = 0.35
     """Longitudinal relaxation length sigma (0.2-0.5 m for passenger tires; research notes §2.6)."""
-    low_speed_damping_Ns_m: float = 1800.0
-    """Tire damping added below ``low_speed_mps`` (Pacejka's low-speed damping, assumed ~0.3 of critical)."""
+    carcass_damping_Ns_m: tuple[float, float] = (2000.0, 1600.0)
+    """Carcass damping on the deflection rate (front, rear axle): damping ratio ~0.4 of the ~20 Hz wheel-carcass
+    mode, so that slip transients die out in ~0.1 s (research notes §2.6)."""
+    low_speed_damping_Ns_m: float = 800.0
+    """Extra tire damping below ``low_speed_mps`` (Pacejka's low-speed damping, assumed)."""
     low_speed_mps: float = 3.0
     wheel_teeth: int = 48
     """ABS tone wheel teeth (48 on VW-group and many others; 44 on the Hyundai example of the notes)."""
@@ -121,7 +124,7 @@ class PlantVehicle:
     # --- drive shafts and backlash ------------------------------------------------------------------------------
     k_shaft_Nm_rad: float = 9000.0
     """Both drive shafts in parallel, at the wheel (2 x 4500; effective 3e3-1e4 for a 1.3 t car, research §1.4)."""
-    b_shaft_Nms_rad: float = 35.0
+    b_shaft_Nms_rad: float = 60.0
     backlash_rad: float = 0.04
     """Total lash (gear meshes + differential) referred to the wheel: +-0.02 rad (assumed, ~2.3 deg total)."""
     # --- ABS ----------------------------------------------------------------------------------------------------
@@ -141,8 +144,9 @@ class PlantVehicle:
         """omega_w / omega_e for location code 1..5 or -1."""
         return self.taus[GEAR_CODES.index(location)]
 
-    def scaled(self, k_factor: float = 1.0, b_factor: float = 1.0, inertia_factor: float = 1.0,
-               mass_factor: float = 1.0) -> PlantVehicle:
+    def scaled(
+        self, k_factor: float = 1.0, b_factor: float = 1.0, inertia_factor: float = 1.0, mass_factor: float = 1.0
+    ) -> PlantVehicle:
         """A copy with the driveline stiffnesses (shaft, damper, mounts) times k_factor, dampings times b_factor,
         rotating inertias times inertia_factor and the mass times mass_factor."""
         return dataclasses.replace(

@@ -122,6 +122,7 @@ def integrate(
     mf_b, mf_c, mu = p.mf_b, p.mf_c, p.mu_road
     inv_sigma = 1.0 / p.relaxation_m
     c_low, v_low = p.low_speed_damping_Ns_m, p.low_speed_mps
+    cd_f, cd_r = p.carcass_damping_Ns_m
     cos_a = 1.0 / math.sqrt(1.0 + slope * slope)
     sin_a = slope * cos_a
     f_grade = m * G * sin_a
@@ -175,7 +176,7 @@ def integrate(
     driver.clutch = 0.0 if locked else 1.0
     driver.t = 0.0
     driver.rpm = w_e / rpm2w
-    driver.kmh = v * 3.6
+    driver.kmh = abs(v) * 3.6
     driver.engaged = gear
     driver.locked = locked
     script = script_fn(driver)
@@ -191,6 +192,7 @@ def integrate(
     pedal = driver.clutch
     syncing = False
     v_tick = v
+    brk = 0.0
 
     # --- records ------------------------------------------------------------------------------------------------
     rec_loc = [0] * n_max
@@ -207,7 +209,7 @@ def integrate(
     rec_cp = [0.0] * n_max
     diag_rows: list[tuple[float, ...]] = []
     rough = rough_front is not None
-    sin, atan, copysign = math.sin, math.atan, math.copysign
+    sin, atan = math.sin, math.atan
 
     k = 0
     n = n_max
@@ -218,7 +220,7 @@ def integrate(
             driver.t = t
             w_rel_now = w_e - w_psi
             driver.rpm = w_rel_now / rpm2w
-            driver.kmh = v * 3.6
+            driver.kmh = abs(v) * 3.6
             driver.engaged = gear
             driver.locked = locked
             if not script_done:
@@ -345,6 +347,7 @@ def integrate(
         slip_r = w_r * r - v
         kap_f += dt * (slip_f - va * kap_f) * inv_sigma
         kap_r += dt * (slip_r - va * kap_r) * inv_sigma
+
         if kap_f > 1.0:
             kap_f = 1.0
         elif kap_f < -1.0:
@@ -359,10 +362,16 @@ def integrate(
         else:
             ff = mu * fz_f * sin(mf_c * atan(mf_b * kap_f))
             fr = mu * fz_r * sin(mf_c * atan(mf_b * kap_r))
+        # carcass damping on the deflection rate sigma d(kap)/dt (+ extra damping at low speed)
+        defl_f = slip_f - va * kap_f
+        defl_r = slip_r - va * kap_r
         if va < v_low:
             damp = c_low * (1.0 - va / v_low)
-            ff += damp * slip_f
-            fr += damp * slip_r
+            ff += (cd_f + damp) * defl_f
+            fr += (cd_r + damp) * defl_r
+        else:
+            ff += cd_f * defl_f
+            fr += cd_r * defl_r
         # clutch (stick-slip) and the shafts on both sides of it
         t_load = tau * t_s + bg * w_g - t_sync
         if locked:
@@ -370,12 +379,13 @@ def integrate(
             t_c = t_d - Jf * acc
             if t_c > cap_s or t_c < -cap_s:
                 locked = False
+                brk = cap_d if t_c > 0.0 else -cap_d
             else:
                 w_f += acc * dt
                 w_g = w_f
         if not locked:
             dw = w_f - w_g
-            t_c = cap_d if dw > 0.0 else (-cap_d if dw < 0.0 else (cap_d if t_d > t_load else -cap_d))
+            t_c = cap_d if dw > 0.0 else (-cap_d if dw < 0.0 else (brk if brk * brk == cap_d * cap_d else 0.0))
             if cap_d == 0.0:
                 t_c = 0.0
             wf_new = w_f + dt * (t_d - t_c) / Jf
@@ -447,8 +457,27 @@ def integrate(
         clutch_pedal=np.asarray(rec_cp[:n]),
     )
     if diagnostics and diag_rows:
-        names = ("w_e", "w_f", "w_g", "w_psi", "w_w", "w_r", "v", "th_d", "th_s", "psi", "t_e", "ff", "fr",
-                 "slip_f", "slip_r", "j_g", "t_s", "t_c", "gear")
+        names = (
+            "w_e",
+            "w_f",
+            "w_g",
+            "w_psi",
+            "w_w",
+            "w_r",
+            "v",
+            "th_d",
+            "th_s",
+            "psi",
+            "t_e",
+            "ff",
+            "fr",
+            "slip_f",
+            "slip_r",
+            "j_g",
+            "t_s",
+            "t_c",
+            "gear",
+        )
         arr = np.asarray(diag_rows[:n])
         rec.diag = {name: arr[:, i] for i, name in enumerate(names)}
     return rec

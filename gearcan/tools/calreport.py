@@ -117,8 +117,23 @@ def vehicle_yaml(vehicle: Vehicle, result: CalibrationResult, log: str, rpm_per_
         )
     t = result.torque
     lines.append(f"# engine torque signal: {t.status}" + (f" ({t.note})" if t.note else ""))
-    body = yaml.safe_dump(vehicle_to_mapping(vehicle), sort_keys=False, default_flow_style=None, width=118)
+    mapping = _rounded(vehicle_to_mapping(vehicle))
+    sources = mapping.pop("sources", None)
+    body = yaml.safe_dump(mapping, sort_keys=False, default_flow_style=None, width=118)
+    if sources:
+        body += yaml.safe_dump({"sources": sources}, sort_keys=False, default_flow_style=False, width=118)
     return "\n".join(lines) + "\n" + body
+
+
+def _rounded(x: Any) -> Any:
+    """Floats to 6 significant digits (a vehicle file is read by people)."""
+    if isinstance(x, float):
+        return float(f"{x:.6g}")
+    if isinstance(x, dict):
+        return {k: _rounded(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_rounded(v) for v in x]
+    return x
 
 
 def _f(x: float | None, nd: int = 6) -> float | None:

@@ -223,3 +223,12 @@ def test_calibration_pairs_only_for_valid_ticks():
     assert m.correct.all()
     s = M.summarize([m], calibration=True)
     assert s["calibration"]["bins"][8]["accuracy"] == 1.0
+
+
+def test_reengagement_after_a_short_slip_is_counted_and_flagged():
+    tr = truth([(0, 2, 1.0), (2, 2, 2.0), (0, 2, 0.1), (2, 2, 2.0)])
+    m = score(tr, output([(1.0, 2)], 5.1))  # the output holds 2 through the slip
+    assert [e.reengagement for e in m.engagements] == [False, True]
+    assert m.engagements[1].delay_s == 0.0
+    assert m.wrong_gear_ticks == 0  # 2 during the slip is the lever gear
+    assert M.summarize([m])["reengagements"] == 1

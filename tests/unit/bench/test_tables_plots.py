@@ -13,7 +13,9 @@ from .test_runner import VEHICLE, FollowRatio, fake_run
 
 def _doc():
     res = runner.run_variant(["a"], 0, ["fake"], lambda m: FollowRatio(), lambda s, seed=0, **o: fake_run(), VEHICLE)
-    return runner.bench_report("quick", 0, ["fake"], [res, res.__class__("no-torque", {"torque_signal": False}, res.records)])
+    return runner.bench_report(
+        "quick", 0, ["fake"], [res, res.__class__("no-torque", {"torque_signal": False}, res.records)]
+    )
 
 
 def test_text_and_markdown_tables():
@@ -43,3 +45,17 @@ def test_plots_write_pngs(tmp_path):
     p7 = plots.fig7(tmp_path / "f7.png", run, est, estimator, plots.transition_window(run, 2))
     for p in (p6, p7):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_tuning_overrides_parse_yaml_values_and_nest():
+    import pytest
+
+    from gearcan.commands.bench import _tuning
+    from gearcan.errors import ConfigError
+
+    t = _tuning(["paper.eps_low_rad_s=2", "paper.poles_rad_s=[-10, -20]", "paper.limits.max_gap_s=0.05"], ["paper"])
+    assert t == {"paper": {"eps_low_rad_s": 2, "poles_rad_s": [-10, -20], "limits": {"max_gap_s": 0.05}}}
+    with pytest.raises(ConfigError):
+        _tuning(["ratio.window_log=0.1"], ["paper"])
+    with pytest.raises(ConfigError):
+        _tuning(["paper"], ["paper"])

@@ -4,6 +4,7 @@ import numpy as np
 from hm import simulate_gear_schedule
 
 from gearcan.core.registry import make_estimator
+from gearcan.core.types import R
 from gearcan.core.residuals import ResidualBank
 
 
@@ -22,9 +23,12 @@ def test_true_gear_residual_converges_to_zero(vehicle):
         b = est.run(inputs)
         j = vehicle.locations.index(gear)
         tail = b.residual_norms[-50:]
-        assert tail[:, j].max() < 1e-6
-        others = np.delete(tail, j, axis=1)
-        assert others.min() > 1.0  # rad/s of crank speed: far above any threshold
+        assert tail[:, j].max() < 1e-8
+        # R and 1st have ratios 5 % apart: only the direction (psi) tells them apart, see test_psi
+        twin = {1: R, R: 1}.get(gear)
+        drop = [j] + ([vehicle.locations.index(twin)] if twin is not None else [])
+        others = np.delete(tail, drop, axis=1)
+        assert others.min() > 0.2  # relative crank-speed error: at or above the upper relay threshold
 
 
 def test_true_gear_identified_and_shift_goes_through_n(vehicle):
@@ -43,4 +47,4 @@ def test_wheel_torque_is_estimated_not_needed(vehicle):
     # a large unknown constant wheel torque (hill) must not spoil the true gear's residual
     inputs, _ = simulate_gear_schedule(vehicle, [(1, 3.0)], T_e_Nm=150.0, T_w_Nm=900.0)
     b = make_estimator("paper", vehicle).run(inputs)
-    assert b.residual_norms[-20:, 0].max() < 1e-6
+    assert b.residual_norms[-20:, 0].max() < 1e-8

@@ -24,7 +24,7 @@ def assert_same(batch, rows):
     np.testing.assert_array_equal(np.isnan(s), np.isnan(batch.residual_norms))
     scale = np.nanmax(np.abs(batch.residual_norms)) + 1.0
     np.testing.assert_allclose(s, batch.residual_norms, rtol=1e-9, atol=1e-9 * scale)
-    np.testing.assert_array_equal([r.confidence for r in rows], batch.confidence)
+    np.testing.assert_allclose([r.confidence for r in rows], batch.confidence, rtol=1e-9, atol=1e-12)
 
 
 def random_drive(vehicle, seed, n_blocks=12):

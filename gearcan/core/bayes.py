@@ -1,0 +1,325 @@
+"""The ``bayes`` estimator: an HMM forward filter over the locations, fed by the paper's residual bank and the ratio.
+
+Hidden state q in {N, gears 1..n, R}. At each sample the posterior P(q | data so far) is updated (forward filter):
+
+    prior_j  = sum_i P(q_{k-1} = i) T_ij                        (discrete-event model D_m, see ``transition``)
+    P(q_k=j) ∝ prior_j * exp(l_j[k])                             (emission log-likelihoods below)
+
+Emission of gear i, from two independent channels of evidence, each with a robust (Huber) loss rho so that one
+large transient (shuffle, backlash clunk, tire slip under braking) lowers a hypothesis without excluding it:
+
+    l_i = -rho(rr_i / sigma_r) - rho(e_i / sigma_e),      e_i = ln((omega_w / omega_e) / tau_i)
+
+with rr_i = ||r~_i|| / max(omega_e, omega_ref) the relative residual of the paper's generator for gear i
+(``residuals``) and e_i the log speed-ratio error. A known direction (psi ``reverse``) gives R or the forward gears
+likelihood 0. Location N (clutch open or slipping, neutral) has no model of its own, as in the paper: its likelihood is that
+of a "background" residual and ratio error, l_N = -rho(c_r) - rho(c_e), i.e. N is preferred when every gear's
+evidence is worse than about (c_r, c_e) sigmas. When the clutch pedal switch reads pressed, ``clutch_llr`` is added
+to l_N; released says nothing (the lever may be in neutral).
+
+Output (decision with hysteresis): keep the current gear while its posterior is >= ``p_off``; switch to the MAP
+location when its posterior is >= ``p_on``; else N. ``confidence`` is the posterior mass of the output location.
+
+Without a torque signal (T_e NaN) the residual bank runs with T_e = 0: a constant engine torque is then absorbed by
+the estimated torsion offset (k_i alpha), so only torque transients perturb the residuals (documented loss).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .gate import GateLimits, SampleGate, gate_batch
+from .psi import allowed_by_direction, allowed_row
+from .residuals import ResidualBank
+from .types import N, BatchEstimate, Estimate, FloatArray, Inputs, Validity
+from .vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class BayesTuning:
+    """Tuning of the HMM estimator (defaults chosen with ``gearcan bench --suite full``, see README)."""
+
+    poles_rad_s: tuple[float, ...] = (-12.0, -16.0, -20.0, -24.0)
+    sigma_residual: float = 0.05
+    """Scale of the engaged gear's relative residual ||r~_i|| / max(omega_e, omega_ref)."""
+    omega_ref_rad_s: float = 80.0
+    sigma_ratio_log: float = 0.015
+    """Scale of the engaged gear's log-ratio error (tire slip, quantisation, shuffle)."""
+    huber_k: float = 2.0
+    """Knee of the robust loss, in sigmas: quadratic below, linear above."""
+    n_residual_sigmas: float = 2.5
+    n_ratio_sigmas: float = 2.5
+    """Location N's background evidence level c_r, c_e (in sigmas)."""
+    use_residual: bool = True
+    use_ratio: bool = True
+    p_leave: float = 0.01
+    """Per-sample probability that a gear is left for N (clutch pressed)."""
+    p_engage: float = 0.01
+    """Per-sample probability that N is left for some gear (split equally)."""
+    p_switch: float = 1e-4
+    """Per-sample probability of a direct gear -> gear change (shift faster than a sample)."""
+    p_on: float = 0.9
+    p_off: float = 0.5
+    clutch_llr: float = 4.0
+    warmup_s: float = 0.060
+    limits: GateLimits = GateLimits()
+
+
+_EXCLUDED = -1e6
+"""Log-likelihood of a gear the direction excludes."""
+
+
+def huber(x: FloatArray, k: float) -> FloatArray:
+    """rho(x) = x^2/2 for |x| <= k, k|x| - k^2/2 beyond (negative log-likelihood up to a constant)."""
+    a = np.abs(x)
+    out: FloatArray = np.where(a <= k, 0.5 * a * a, k * a - 0.5 * k * k)
+    return out
+
+
+class BayesEstimator:
+    """HMM forward filter over {N, gears}, streaming and batch (the same recursion, sample by sample)."""
+
+    name = "bayes"
+    requires_torque = False
+
+    def __init__(self, vehicle: Vehicle, tuning: BayesTuning | None = None, period_s: float = 0.012) -> None:
+        t = tuning or BayesTuning()
+        if not 0 < t.p_off <= t.p_on < 1:
+            raise ValueError("need 0 < p_off <= p_on < 1")
+        if not (t.use_residual or t.use_ratio):
+            raise ValueError("at least one of use_residual, use_ratio")
+        self.vehicle = vehicle
+        self.tuning = t
+        self.period_s = float(period_s)
+        self.gears = vehicle.locations
+        G = len(self.gears)
+        self.bank = ResidualBank(vehicle, self.period_s, tuple(t.poles_rad_s))
+        self._log_tau = np.log(np.abs([g.tau for g in vehicle.gears]))
+        self._signs = np.sign([g.tau for g in vehicle.gears])
+        self._log_tau_l = self._log_tau.tolist()
+        self._signs_l = self._signs.tolist()
+        self.warmup_samples = int(math.ceil(t.warmup_s / self.period_s - 1e-9))
+        self.gate = SampleGate(t.limits, require_torque=False)
+        k = t.huber_k
+        ln = 0.0
+        if t.use_residual:
+            ln -= float(huber(np.array(t.n_residual_sigmas), k))
+        if t.use_ratio:
+            ln -= float(huber(np.array(t.n_ratio_sigmas), k))
+        self._l_N = ln
+        stay = 1.0 - t.p_leave - t.p_switch * (G - 1)
+        if stay <= 0:
+            raise ValueError("p_leave + p_switch * (n_gears - 1) must be < 1")
+        self._stay = stay
+        self._n_stay = 1.0 - t.p_engage
+        self._engage_each = t.p_engage / G
+        self._nan_norms = (math.nan,) * G
+        self.reset()
+
+    # ------------------------------------------------------------------ emissions
+    def loglik(
+        self, norms: FloatArray, omega_e: FloatArray, omega_w: FloatArray, clutch: FloatArray, reverse: FloatArray
+    ) -> FloatArray:
+        """(n, 1 + G) emission log-likelihoods, column 0 = N, then the gears in ``self.gears`` order."""
+        t = self.tuning
+        n = norms.shape[0]
+        out = np.empty((n, 1 + len(self.gears)))
+        out[:, 0] = self._l_N
+        lg = np.zeros((n, len(self.gears)))
+        if t.use_residual:
+            lg -= huber(norms / t.sigma_residual, t.huber_k)
+        if t.use_ratio:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lr = np.log(np.abs(omega_w) / omega_e)
+            e = (lr[:, None] - self._log_tau[None, :]) / t.sigma_ratio_log
+            e = np.where(np.isfinite(e), e, 1e6)
+            if t.limits.signed_wheel_speed:
+                e = np.where(np.sign(omega_w)[:, None] * self._signs[None, :] < 0, 1e6, e)
+            lg -= huber(e, t.huber_k)
+        lg = np.where(allowed_by_direction(self.gears, reverse), lg, _EXCLUDED)
+        out[:, 1:] = lg
+        with np.errstate(invalid="ignore"):
+            c = np.where(clutch > 0.5, t.clutch_llr, 0.0)
+        out[:, 0] += c
+        return out
+
+    def loglik_scalar(
+        self, norms: list[float], omega_e: float, omega_w: float, clutch: float, reverse: float
+    ) -> list[float]:
+        """One row of ``loglik`` in plain Python floats (the streaming hot path; same arithmetic)."""
+        t = self.tuning
+        k = t.huber_k
+        hk = 0.5 * k * k
+        sr, se = t.sigma_residual, t.sigma_ratio_log
+        lN = self._l_N
+        if clutch > 0.5:  # NaN compares False
+            lN += t.clutch_llr
+        out = [lN]
+        lr = math.nan
+        if t.use_ratio:
+            ratio = abs(omega_w) / omega_e if omega_e > 0 else math.inf
+            lr = math.log(ratio) if 0 < ratio < math.inf else math.nan
+        signed = t.limits.signed_wheel_speed
+        for j, x in enumerate(norms):
+            lg = 0.0
+            if t.use_residual:
+                a = abs(x / sr)
+                lg -= 0.5 * a * a if a <= k else k * a - hk
+            if t.use_ratio:
+                if lr == lr and not (signed and omega_w * self._signs_l[j] < 0):
+                    a = abs((lr - self._log_tau_l[j]) / se)
+                else:
+                    a = 1e6
+                lg -= 0.5 * a * a if a <= k else k * a - hk
+            out.append(lg)
+        allowed = allowed_row(self.gears, reverse)
+        if allowed is not None:
+            out[1:] = [x if ok else _EXCLUDED for x, ok in zip(out[1:], allowed, strict=True)]
+        return out
+
+    # ------------------------------------------------------------------ recursion
+    def reset(self) -> None:
+        self.gate.reset()
+        self._restart_filter()
+
+    def _restart_filter(self) -> None:
+        G = len(self.gears)
+        self._p = [1.0] + [0.0] * G  # start in N
+        self._out = 0  # index into (N, gears...)
+        self._warm = 0
+
+    def _forward(self, lik: list[float] | None) -> tuple[int, float]:
+        """One forward-filter step from the row of likelihoods exp(l - max l) (None: no evidence, e.g. low speed);
+        returns (output index, confidence)."""
+        t = self.tuning
+        p = self._p
+        pN = p[0]
+        sg = 1.0 - pN
+        sw = t.p_switch
+        base = pN * self._engage_each
+        c = self._stay - sw
+        post = [pN * self._n_stay + sg * t.p_leave]
+        post += [pj * c + sg * sw + base for pj in p[1:]]
+        if lik is not None:
+            post = [pr * x for pr, x in zip(post, lik, strict=True)]
+        s = sum(post)
+        if not 0 < s < math.inf:
+            post = [1.0] + [0.0] * (len(p) - 1)
+            s = 1.0
+        inv = 1.0 / s
+        p = [x * inv for x in post]
+        self._p = p
+        out = self._out
+        if out == 0 or p[out] < t.p_off:
+            best = p.index(max(p))
+            out = best if p[best] >= t.p_on else 0
+            self._out = out
+        return out, p[out]
+
+    # ------------------------------------------------------------------ streaming
+    def step(
+        self,
+        t_s: float,
+        omega_e_rad_s: float,
+        omega_w_rad_s: float,
+        T_e_Nm: float = math.nan,
+        clutch_pressed: float = math.nan,
+        reverse: float = math.nan,
+    ) -> Estimate:
+        try:
+            validity, restart = self.gate.check(t_s, omega_e_rad_s, omega_w_rad_s, T_e_Nm)
+            if validity is not Validity.OK:  # a rejected sample leaves the filter as it was
+                return Estimate(t_s, N, validity, 0, self._nan_norms, 0.0)
+            if restart:
+                self._restart_filter()
+                self.bank.restart(omega_e_rad_s, omega_w_rad_s)
+            te = T_e_Nm if math.isfinite(T_e_Nm) else 0.0
+            norms = self.bank.step(te, omega_e_rad_s, omega_w_rad_s)
+            norms /= max(omega_e_rad_s, self.tuning.omega_ref_rad_s)
+            norms_t = tuple(norms.tolist())
+            if self._warm < self.warmup_samples:
+                self._warm += 1
+                return Estimate(t_s, N, Validity.INITIALISING, 0, norms_t, 0.0)
+            ll = self.loglik_scalar(list(norms_t), omega_e_rad_s, omega_w_rad_s, clutch_pressed, reverse)
+            low = self.gate.low_speed(omega_e_rad_s, omega_w_rad_s)
+            if low:
+                out, conf = self._forward(None)
+            else:
+                m = max(ll)
+                out, conf = self._forward([math.exp(x - m) for x in ll])
+            mask = self._mask()
+            if low:
+                return Estimate(t_s, N, Validity.LOW_SPEED, mask, norms_t, self._p[0])
+            return Estimate(t_s, self._loc(out), Validity.OK, mask, norms_t, conf)
+        except Exception:  # noqa: BLE001 - step never raises
+            self.reset()
+            return Estimate(t_s, N, Validity.INVALID_INPUT, 0, self._nan_norms, 0.0)
+
+    def _loc(self, out: int) -> int:
+        return N if out == 0 else self.gears[out - 1]
+
+    def _mask(self) -> int:
+        """Signatures: gears whose posterior is at least p_off."""
+        thr = self.tuning.p_off
+        return sum(1 << (j - 1) for j in range(1, len(self._p)) if self._p[j] >= thr)
+
+    # ------------------------------------------------------------------ batch
+    def run(self, inputs: Inputs) -> BatchEstimate:
+        t, we, ww, Te = inputs.t_s, inputs.omega_e_rad_s, inputs.omega_w_rad_s, inputs.T_e_Nm
+        n, G = len(inputs), len(self.gears)
+        clutch = inputs.clutch_pressed if inputs.clutch_pressed is not None else np.full(n, np.nan)
+        reverse = inputs.reverse if inputs.reverse is not None else np.full(n, np.nan)
+        g = gate_batch(self.tuning.limits, False, t, we, ww, Te)
+        validity = g.validity.copy()
+        norms = np.full((n, G), np.nan)
+        location = np.zeros(n, dtype=np.int8)
+        confidence = np.zeros(n)
+        signatures = np.zeros(n, dtype=np.int64)
+        ia = np.flatnonzero(g.accepted)
+        starts = np.flatnonzero(g.segment_start[ia])
+        bounds = np.append(starts, ia.size)
+        W = self.warmup_samples
+        gears = self.gears
+        bits = np.array([1 << j for j in range(G)], dtype=np.int64)
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            seg = ia[a:b]
+            te = np.where(np.isfinite(Te[seg]), Te[seg], 0.0)
+            norms[seg] = self.bank.run_segment(te, we[seg], ww[seg])
+            norms[seg] /= np.maximum(we[seg], self.tuning.omega_ref_rad_s)[:, None]
+            validity[seg[:W]] = Validity.INITIALISING
+            rows = seg[W:]
+            if rows.size == 0:
+                continue
+            ll = self.loglik(norms[rows], we[rows], ww[rows], clutch[rows], reverse[rows])
+            lik = np.exp(ll - ll.max(axis=1, keepdims=True)).tolist()
+            low = g.low_speed[rows].tolist()
+            self._restart_filter()
+            forward = self._forward
+            outs: list[int] = []
+            confs: list[float] = []
+            posts: list[list[float]] = []
+            for lk, lo in zip(lik, low, strict=True):
+                out, conf = forward(None if lo else lk)
+                outs.append(out)
+                confs.append(conf)
+                posts.append(self._p)
+            P = np.array(posts)
+            lo_arr = g.low_speed[rows]
+            signatures[rows] = (P[:, 1:] >= self.tuning.p_off).astype(np.int64) @ bits
+            gear_of = np.concatenate([[N], np.asarray(gears)]).astype(np.int8)
+            location[rows] = np.where(lo_arr, N, gear_of[np.asarray(outs)])
+            confidence[rows] = np.where(lo_arr, P[:, 0], np.asarray(confs))
+            validity[rows[lo_arr]] = Validity.LOW_SPEED
+        self.reset()
+        return BatchEstimate(
+            gears=self.gears,
+            t_s=np.asarray(t, dtype=np.float64),
+            location=location,
+            validity=validity,
+            signatures=signatures,
+            residual_norms=norms,
+            confidence=confidence,
+        )

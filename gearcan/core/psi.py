@@ -1,0 +1,35 @@
+"""The plant's discrete outputs psi (paper section 2) and the gear hypotheses they exclude.
+
+``reverse`` (1: moving backwards or reverse light on, 0: known forwards, NaN: unknown) excludes R when 0 and every
+forward gear when 1. It is the only way to tell R from 1st when their ratios are close and the wheel speeds unsigned.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from .types import R, FloatArray
+
+BoolArray = npt.NDArray[np.bool_]
+
+
+def allowed_by_direction(gears: tuple[int, ...], reverse: FloatArray) -> BoolArray:
+    """(n, G) mask of the gears that the direction does not exclude."""
+    is_r = np.array([g == R for g in gears])
+    rev = np.asarray(reverse, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        fwd_known = rev < 0.5
+        back_known = rev >= 0.5
+    allowed = np.ones((rev.shape[0], len(gears)), dtype=bool)
+    allowed[np.ix_(fwd_known, is_r)] = False
+    allowed[np.ix_(back_known, ~is_r)] = False
+    return allowed
+
+
+def allowed_row(gears: tuple[int, ...], reverse: float) -> tuple[bool, ...] | None:
+    """One row of :func:`allowed_by_direction`; None when the direction is unknown (nothing excluded)."""
+    if reverse != reverse:  # NaN
+        return None
+    back = reverse >= 0.5
+    return tuple((g == R) == back for g in gears)

@@ -1,0 +1,78 @@
+"""Building a gateway from a validated config: vehicle, DBCs + user signals, signal map, estimator, encoder.
+
+Everything that can be wrong in a config file is found here, before a bus is opened or READY=1 is sent.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from gearcan.canio.dbc import FrameTable, build_frame_table
+from gearcan.canio.decoder import Decoder
+from gearcan.canio.encoder import OutputEncoder
+from gearcan.canio.signalmap import InputSpec, resolve_signal_map
+from gearcan.config.service import ServiceConfig
+from gearcan.core.estimator import Estimator
+from gearcan.core.registry import default_method, make_estimator
+from gearcan.core.vehicle import Vehicle
+from gearcan.errors import ConfigError
+
+from .pipeline import Pipeline
+
+
+@dataclass
+class Gateway:
+    """The parts of one gateway, ready to run."""
+
+    config: ServiceConfig
+    vehicle: Vehicle
+    table: FrameTable
+    specs: tuple[InputSpec, ...]
+    decoder: Decoder
+    encoder: OutputEncoder
+    pipeline: Pipeline
+
+
+def build_estimator(cfg: ServiceConfig, vehicle: Vehicle, period_s: float) -> Estimator:
+    """``make_estimator`` with the config's method and tuning; errors name ``estimator.*`` in the config file."""
+    method = default_method() if cfg.estimator.method == "default" else cfg.estimator.method
+    tuning: Mapping[str, Any] = cfg.estimator.tuning
+    try:
+        return make_estimator(method, vehicle, tuning, period_s=period_s)
+    except ConfigError as exc:
+        raise ConfigError(f"estimator.{exc.key_path}", str(exc).split(": ", 1)[-1], cfg.source.name) from None
+
+
+def load_vehicle_for(cfg: ServiceConfig) -> Vehicle:
+    from gearcan.config.vehicle import load_vehicle
+
+    return load_vehicle(cfg.vehicle)
+
+
+def build_gateway(cfg: ServiceConfig, vehicle: Vehicle | None = None) -> Gateway:
+    """Everything but the bus. Raises ConfigError / InputError with the key path on any problem."""
+    if vehicle is None:
+        vehicle = load_vehicle_for(cfg)
+    src = cfg.source.name
+    table = build_frame_table(cfg.dbc_files, cfg.user_signals, src)
+    encoder = OutputEncoder(
+        cfg.output.dbc,
+        cfg.output.message,
+        frame_id=cfg.output.frame_id,
+        period_ms=cfg.output.period_ms,
+        data_id=cfg.output.data_id,
+        source=src,
+    )
+    estimator = build_estimator(cfg, vehicle, encoder.spec.period_s)
+    specs = resolve_signal_map(cfg, table, vehicle.tire_radius_m, bool(getattr(estimator, "requires_torque", True)))
+    out_key = encoder.spec.frame_id | (1 << 31) if encoder.spec.is_extended_id else encoder.spec.frame_id
+    for spec in specs:
+        if spec.key == out_key:
+            raise ConfigError(
+                "output.id", f"0x{encoder.spec.frame_id:X} is also an input frame ({spec.message.name})", src
+            )
+    decoder = Decoder(specs)
+    pipeline = Pipeline(decoder, estimator, encoder, signed_reverse=vehicle.signed_reverse)
+    return Gateway(cfg, vehicle, table, specs, decoder, encoder, pipeline)

@@ -1,0 +1,439 @@
+"""The gateway daemon: bus + Notifier + bounded queue, the fixed-period main loop, systemd, reload, reconnect.
+
+Main loop, every period T (``time.monotonic()`` schedule t_k = t_0 + k T, no drift):
+sleep until t_k; drain the queue into ``Pipeline.feed`` (receive times stamped by the listener); ``Pipeline.tick(t_k)``;
+send the frame. Late by more than a period -> the missed ticks are counted and skipped (the schedule is kept).
+Housekeeping on the same thread: STATUS= (~1 s), WATCHDOG=1 (half of WATCHDOG_USEC, only while healthy),
+rate-limited bad-input log line, stats log line, SIGHUP reload, bus fault handling:
+
+- ``ENETDOWN`` (interface down): the socket stays bound; keep it, report ``bus down`` until frames flow again;
+- ``ENODEV``/``EBADF``/... (interface deleted), a dead Notifier thread, or send failing for > 1 s:
+  stop the Notifier, shut the bus down, re-open with exponential backoff (``runtime.reconnect_*``), resume;
+- ``ENOBUFS`` on send (no ACK, bus-off, full TX queue): frame dropped and counted (the newest gear wins);
+- error frames with the bus-off / restarted flags are reported in the status.
+
+The output keeps its cadence through all of this (frames are produced, and dropped while there is no bus).
+"""
+
+from __future__ import annotations
+
+import errno
+import logging
+import math
+import os
+import sys
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import can
+
+from gearcan.canio.bus import open_bus
+from gearcan.canio.decoder import BadInput
+from gearcan.canio.encoder import Status, location_of_code
+from gearcan.config.service import INPUT_NAMES, ServiceConfig, load_service_config
+from gearcan.core.types import location_name
+from gearcan.errors import BusError, GearcanError
+
+from .build import Gateway, build_estimator
+from .listener import FATAL_ERRNOS, QueueListener, error_errno
+from .logsetup import set_level
+from .sdnotify import SdNotifier
+from .signals import SignalFlags
+
+log = logging.getLogger(__name__)
+
+CAN_ERR_BUSOFF = 0x40
+CAN_ERR_RESTARTED = 0x100
+SEND_FAIL_RECONNECT_S = 1.0
+NOTIFIER_TIMEOUT_S = 0.05
+MAX_CATCHUP_TICKS = 25
+"""A loop late by up to this many periods computes the missed ticks (regular sampling for the estimator); beyond
+that they are skipped (the estimator then restarts, as after any gap)."""
+
+
+@dataclass
+class DaemonStats:
+    ticks_missed: int = 0
+    """Ticks computed late whose frame was not sent (the loop was stalled)."""
+    ticks_skipped: int = 0
+    """Ticks not computed at all (stall longer than MAX_CATCHUP_TICKS)."""
+    tx_ok: int = 0
+    tx_errors: int = 0
+    tx_enobufs: int = 0
+    tx_no_bus: int = 0
+    reconnects: int = 0
+    bus_off_events: int = 0
+    rx_errors: int = 0
+    reloads_ok: int = 0
+    reloads_failed: int = 0
+
+
+class Daemon:
+    """Runs one gateway until ``flags.stop`` is set (SIGTERM/SIGINT when ``run`` is on the main thread)."""
+
+    def __init__(
+        self,
+        gateway: Gateway,
+        config_path: Path | None = None,
+        notifier: SdNotifier | None = None,
+        flags: SignalFlags | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        bus_factory: Callable[[], can.BusABC] | None = None,
+        on_frame_sent: Callable[[can.Message, float], None] | None = None,
+        time_scale: float = 1.0,
+    ) -> None:
+        if time_scale != 1.0:  # demos/tests faster than real time: gateway time = wall time * scale
+            base_clock = clock
+
+            def clock() -> float:
+                return base_clock() * time_scale
+
+        self.time_scale = time_scale
+        self.gw = gateway
+        self.cfg: ServiceConfig = gateway.config
+        self.config_path = config_path
+        self.sd = notifier if notifier is not None else SdNotifier()
+        self.flags = flags if flags is not None else SignalFlags()
+        self.clock = clock
+        self.pipeline = gateway.pipeline
+        self.period_s = gateway.encoder.spec.period_s
+        self.listener = QueueListener(self.cfg.runtime.queue_size, clock=clock)
+        self.stats = DaemonStats()
+        self.bus: can.BusABC | None = None
+        self.notifier: can.Notifier | None = None
+        self.bus_state = "closed"
+        self._bus_factory = bus_factory or self._default_bus
+        self._on_frame_sent = on_frame_sent
+        self._backoff_s = self.cfg.runtime.reconnect_min_s
+        self._next_reconnect = 0.0
+        self._send_fail_since: float | None = None
+        self._handled_errors = 0
+        self._last_bus_off = -math.inf
+        self._last_rx_ok = -math.inf
+        self._last_status = -math.inf
+        self._last_stats = self.clock()
+        self._last_bad_log = self.clock()
+        self._bad_logged = list(self.pipeline.decoder.bad_counts)
+        self._rate_prev = (self.clock(), list(self.pipeline.stats.updates))
+        self.rates: dict[str, float] = {}
+        self.ready = threading.Event()
+        self.stopped = threading.Event()
+        self.tick_t = math.nan
+        """Time of the tick whose frame is being sent (for ``on_frame_sent`` instrumentation)."""
+        self.record_rx = False
+        self.tick_rx: list[float] | None = None
+        """With ``record_rx``: receive times of the frames fed in that tick."""
+        self.loop_thread_id: int | None = None
+
+    # --- bus ----------------------------------------------------------------------------------------------------
+    def _default_bus(self) -> can.BusABC:
+        return open_bus(self.cfg.bus, self.pipeline.decoder.can_filters())
+
+    def _open(self) -> bool:
+        try:
+            bus = self._bus_factory()
+        except BusError as exc:
+            log.warning("%s (retry in %.1f s)", exc, self._backoff_s)
+            return False
+        try:
+            notifier = can.Notifier(bus, [self.listener], timeout=NOTIFIER_TIMEOUT_S)
+        except Exception as exc:
+            log.warning("cannot start the CAN reader: %s", exc)
+            bus.shutdown()
+            return False
+        self.bus, self.notifier = bus, notifier
+        self.bus_state = "ok"
+        self._handled_errors = self.listener.errors
+        self._fatal_seen = self.listener.fatal_errors
+        self._send_fail_since = None
+        self._backoff_s = self.cfg.runtime.reconnect_min_s
+        return True
+
+    def _close(self) -> None:
+        if self.notifier is not None:
+            try:
+                self.notifier.stop(timeout=0.5)
+            except Exception:  # a broken bus may fail on stop; we drop it anyway
+                log.debug("notifier stop failed", exc_info=True)
+            self.notifier = None
+        if self.bus is not None:
+            try:
+                self.bus.shutdown()
+            except Exception:
+                log.debug("bus shutdown failed", exc_info=True)
+            self.bus = None
+
+    def _reconnect_later(self, reason: str, now: float) -> None:
+        log.warning("bus fault (%s): closing the bus, reconnecting with backoff", reason)
+        self._close()
+        self.bus_state = f"reconnecting ({reason})"
+        self.stats.reconnects += 1
+        self._next_reconnect = now + self._backoff_s
+
+    def _try_reconnect(self, now: float) -> None:
+        if now < self._next_reconnect:
+            return
+        if self._open():
+            log.info("bus re-opened: %s %s", self.cfg.bus.interface, self.cfg.bus.channel)
+        else:
+            self._backoff_s = min(self._backoff_s * 2, self.cfg.runtime.reconnect_max_s)
+            self._next_reconnect = now + self._backoff_s
+
+    def _check_bus(self, now: float) -> None:
+        if self.bus is None:
+            self._try_reconnect(now)
+            return
+        lst = self.listener
+        notifier_dead = self.notifier is not None and self.notifier.exception is not None and self.notifier.stopped
+        if lst.fatal_errors != self._fatal_seen or notifier_dead:
+            self._fatal_seen = lst.fatal_errors
+            self._reconnect_later(f"errno {lst.last_error_errno}" if not notifier_dead else "reader died", now)
+            return
+        if lst.errors != self._handled_errors:
+            self._handled_errors = lst.errors
+            self.stats.rx_errors += 1
+            code = lst.last_error_errno
+            if code == errno.ENETDOWN:
+                self.bus_state = "down"
+            else:
+                self.bus_state = f"rx error ({lst.last_error})"
+            log.warning("CAN receive error: %s", lst.last_error)
+        if self._send_fail_since is not None and now - self._send_fail_since > SEND_FAIL_RECONNECT_S:
+            self._reconnect_later("send failing", now)
+
+    def _send(self, frame: can.Message, now: float) -> None:
+        bus = self.bus
+        if bus is None:
+            self.stats.tx_no_bus += 1
+            return
+        try:
+            bus.send(frame, timeout=0.001)
+        except (can.CanError, OSError, ValueError) as exc:
+            code = error_errno(exc)
+            if code == errno.ENOBUFS:
+                self.stats.tx_enobufs += 1
+            else:
+                self.stats.tx_errors += 1
+            if self._send_fail_since is None:
+                self._send_fail_since = now
+                log.warning("CAN send failed: %s", exc)
+            if code in FATAL_ERRNOS:
+                self._reconnect_later(f"send errno {code}", now)
+            return
+        self.stats.tx_ok += 1
+        if self._send_fail_since is not None:
+            log.info("CAN send works again")
+        self._send_fail_since = None
+        if self._on_frame_sent is not None:
+            self._on_frame_sent(frame, now)
+
+    # --- main loop ----------------------------------------------------------------------------------------------
+    def _scheduling(self) -> None:
+        sys.setswitchinterval(self.cfg.runtime.switch_interval_s)
+        prio = self.cfg.runtime.realtime_priority
+        if prio:
+            try:  # this thread; the reader thread started from it inherits the policy
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            except (OSError, AttributeError) as exc:
+                log.warning("cannot use SCHED_FIFO priority %d (%s); normal scheduling", prio, exc)
+
+    def run(self) -> int:
+        flags = self.flags.install()
+        self._scheduling()
+        try:
+            while not self._open():
+                if flags.stop.wait(self._backoff_s):
+                    return 0
+                self._backoff_s = min(self._backoff_s * 2, self.cfg.runtime.reconnect_max_s)
+            log.info(
+                "gearcan running: %s %s, estimator %s, output 0x%X every %.0f ms",
+                self.cfg.bus.interface,
+                self.cfg.bus.channel,
+                self.pipeline.estimator.name,
+                self.gw.encoder.spec.frame_id,
+                self.period_s * 1000,
+            )
+            self.sd.ready(self.status_text(self.clock()))
+            self.ready.set()
+            self._loop()
+            return 0
+        finally:
+            self.sd.stopping()
+            self._close()
+            flags.restore()
+            self.stopped.set()
+            log.info("gearcan stopped")
+
+    def _loop(self) -> None:
+        period = self.period_s
+        clock = self.clock
+        stop = self.flags.stop
+        pipeline = self.pipeline
+        listener = self.listener
+        self.loop_thread_id = threading.get_native_id()
+        t0 = clock()
+        pipeline.t_start_s = t0
+        k = 0
+        while True:
+            k += 1
+            t_tick = t0 + k * period
+            delay = t_tick - clock()
+            if delay > 0 and stop.wait(delay / self.time_scale):
+                break
+            if stop.is_set():
+                break
+            behind = int((clock() - t_tick) / period)
+            frames = listener.drain()
+            if behind <= 0:
+                for t_rx, msg in frames:
+                    self._feed(msg, t_rx)
+            else:
+                # late (CPU stall): compute the missed ticks too, so the estimator keeps its regular sampling,
+                # but send only the newest frame (its counter shows the consumer how many were lost)
+                if behind > MAX_CATCHUP_TICKS:
+                    self.stats.ticks_skipped += behind - MAX_CATCHUP_TICKS
+                    k += behind - MAX_CATCHUP_TICKS
+                    behind = MAX_CATCHUP_TICKS
+                self.stats.ticks_missed += behind
+                i = 0
+                for j in range(behind):
+                    t_j = t0 + (k + j) * period
+                    while i < len(frames) and frames[i][0] <= t_j:
+                        self._feed(frames[i][1], frames[i][0])
+                        i += 1
+                    pipeline.tick(t_j)
+                for t_rx, msg in frames[i:]:
+                    self._feed(msg, t_rx)
+                k += behind
+                t_tick = t0 + k * period
+            res = pipeline.tick(t_tick)
+            self.tick_t = t_tick
+            self.tick_rx = [t for t, _ in frames] if self.record_rx else None
+            self._send(res.frame, clock())
+            self._housekeeping(clock())
+
+    def _feed(self, msg: can.Message, t_rx: float) -> None:
+        if msg.is_error_frame:
+            self._on_error_frame(msg, t_rx)
+        elif self.pipeline.feed(msg, t_rx):
+            self._last_rx_ok = t_rx
+
+    def _on_error_frame(self, msg: can.Message, t_rx: float) -> None:
+        self.pipeline.feed(msg, t_rx)  # counted as bad input (error frame), never decoded
+        if msg.arbitration_id & CAN_ERR_BUSOFF:
+            self.stats.bus_off_events += 1
+            self._last_bus_off = t_rx
+            self.bus_state = "bus-off"
+            log.warning("CAN controller reports bus-off")
+        elif msg.arbitration_id & CAN_ERR_RESTARTED and self.bus_state == "bus-off":
+            self.bus_state = "ok"
+
+    def _housekeeping(self, now: float) -> None:
+        if self.bus is not None and self.bus_state != "ok" and self._last_rx_ok > self._last_bus_off:
+            if self.bus_state in ("down", "bus-off") or self.bus_state.startswith("rx error"):
+                if now - self.listener.last_error_t > 2 * NOTIFIER_TIMEOUT_S:
+                    self.bus_state = "ok"
+        self._check_bus(now)
+        if self.flags.reload:
+            self.flags.reload = False
+            self.reload(now)
+        if now - self._last_status >= self.cfg.runtime.status_interval_s:
+            self._last_status = now
+            self._update_rates(now)
+            self.sd.status(self.status_text(now))
+        if self.sd.watchdog_due(now) and self.healthy(now):
+            self.sd.watchdog(now)
+        if now - self._last_bad_log >= self.cfg.logging.bad_input_interval_s:
+            self._log_bad_input(now)
+        if now - self._last_stats >= self.cfg.logging.stats_interval_s:
+            self._last_stats = now
+            log.info("stats: %s", self.stats_text())
+
+    def healthy(self, now: float) -> bool:
+        """The pipeline works: the loop is on time, the reader thread (when a bus is open) is alive."""
+        if self.notifier is not None and self.notifier.exception is not None and self.notifier.stopped:
+            return False
+        last = self.pipeline.last
+        if last is None or now - last.t_s > 3 * self.period_s + 0.1:
+            return False
+        return not (self.pipeline.stats.estimator_errors and last.status == Status.FAULT and last.estimate is None)
+
+    # --- reporting ----------------------------------------------------------------------------------------------
+    def _update_rates(self, now: float) -> None:
+        t_prev, prev = self._rate_prev
+        cur = list(self.pipeline.stats.updates)
+        dt = now - t_prev
+        if dt > 0:
+            self.rates = {
+                INPUT_NAMES[i]: (cur[i] - prev[i]) / dt for i in range(len(cur)) if self.pipeline.specs[i] is not None
+            }
+        self._rate_prev = (now, cur)
+
+    def status_text(self, now: float) -> str:
+        last = self.pipeline.last
+        if last is None:
+            head = "starting"
+        else:
+            loc = location_of_code(last.gear)
+            gear = location_name(loc) if loc is not None else "n/a"
+            head = f"gear {gear} {last.status.name.lower()} {last.confidence_pct}%"
+        rates = " ".join(f"{k.split('_')[0][:1]}{k.split('_')[-1][:1]}={v:.0f}" for k, v in self.rates.items())
+        bad = sum(self.pipeline.decoder.bad_counts) - self.pipeline.decoder.bad_counts[BadInput.UNKNOWN_ID]
+        return (
+            f"{head}; in/s {rates or '-'}; drops {self.listener.dropped}; bad {bad}; "
+            f"tx err {self.stats.tx_errors + self.stats.tx_enobufs}; bus {self.bus_state}"
+        )
+
+    def stats_text(self) -> str:
+        ps = self.pipeline.stats
+        statuses = ", ".join(f"{s.name.lower()} {ps.status_counts[s]}" for s in Status if ps.status_counts[s])
+        return (
+            f"frames in {ps.frames_in} used {ps.frames_used}, ticks {ps.ticks} (not sent {self.stats.ticks_missed}, "
+            f"skipped {self.stats.ticks_skipped}), "
+            f"estimates {ps.estimates}, statuses [{statuses}], queue drops {self.listener.dropped}, "
+            f"tx ok {self.stats.tx_ok} err {self.stats.tx_errors} enobufs {self.stats.tx_enobufs} "
+            f"no-bus {self.stats.tx_no_bus}, reconnects {self.stats.reconnects}, bus-off {self.stats.bus_off_events}"
+        )
+
+    def _log_bad_input(self, now: float) -> None:
+        self._last_bad_log = now
+        counts = self.pipeline.decoder.bad_counts
+        delta = [c - p for c, p in zip(counts, self._bad_logged, strict=True)]
+        if any(delta):
+            parts = ", ".join(f"{BadInput(i).label} {d}" for i, d in enumerate(delta) if d)
+            log.warning(
+                "bad input in the last %.0f s: %s (total %d)", self.cfg.logging.bad_input_interval_s, parts, sum(counts)
+            )
+            self._bad_logged = list(counts)
+
+    # --- reload -------------------------------------------------------------------------------------------------
+    def reload(self, now: float) -> bool:
+        """SIGHUP: re-read the config; apply estimator method/tuning and logging; the rest needs a restart."""
+        self.sd.reloading()
+        ok = False
+        try:
+            if self.config_path is None:
+                raise GearcanError("no config file to reload")
+            new = load_service_config(self.config_path)
+            ignored = [
+                name
+                for name in ("bus", "dbc_files", "user_signals", "vehicle", "signals", "output", "runtime")
+                if getattr(new, name) != getattr(self.cfg, name)
+            ]
+            est = build_estimator(new, self.gw.vehicle, self.period_s)
+            self.pipeline.reload(est, now)
+            set_level(new.logging.level)
+            self.cfg = replace(self.cfg, estimator=new.estimator, logging=new.logging)
+            if ignored:
+                log.warning("reload: changes to %s need a restart; ignored", ", ".join(ignored))
+            log.info("reload: estimator %s with the new tuning (shadow until valid)", est.name)
+            self.stats.reloads_ok += 1
+            ok = True
+        except GearcanError as exc:
+            self.stats.reloads_failed += 1
+            log.error("reload failed, keeping the running config: %s", exc)
+        self.sd.ready(self.status_text(now) + ("" if ok else "; last reload FAILED"))
+        return ok

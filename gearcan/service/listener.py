@@ -1,0 +1,81 @@
+"""The receive side: a python-can Listener that only time-stamps and enqueues, into a bounded queue.
+
+``on_message_received`` runs in the Notifier's thread: it appends ``(time.monotonic(), msg)`` or, when the queue
+holds ``maxsize`` frames, drops the frame and counts it. ``on_error`` records the exception (so the Notifier
+thread never dies silently: a handled error keeps it running) and sleeps briefly, because python-can retries
+``recv()`` at once and a removed interface would otherwise spin the thread.
+"""
+
+from __future__ import annotations
+
+import errno
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+
+import can
+
+ERROR_BACKOFF_S = 0.05
+
+
+def error_errno(exc: BaseException) -> int | None:
+    """The errno behind a python-can or OS error (None when unknown)."""
+    code = getattr(exc, "error_code", None)
+    if isinstance(code, int):
+        return code
+    code = getattr(exc, "errno", None)
+    if isinstance(code, int):
+        return code
+    cause = exc.__cause__ or exc.__context__
+    if cause is not None and cause is not exc:
+        return error_errno(cause)
+    return None
+
+
+FATAL_ERRNOS = frozenset({errno.ENODEV, errno.ENXIO, errno.EBADF, errno.ENOTSOCK, errno.EPIPE})
+"""The socket is unusable (interface deleted/unregistered): stop, shut down and re-create the bus."""
+
+
+class QueueListener(can.Listener):
+    def __init__(self, maxsize: int = 4096, clock: Callable[[], float] = time.monotonic) -> None:
+        self.queue: deque[tuple[float, can.Message]] = deque()
+        self.maxsize = maxsize
+        self.clock = clock
+        self.received = 0
+        self.dropped = 0
+        self.errors = 0
+        self.fatal_errors = 0
+        self.last_error: BaseException | None = None
+        self.last_error_errno: int | None = None
+        self.last_error_t = -float("inf")
+        self._lock = threading.Lock()
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if len(self.queue) >= self.maxsize:
+            self.dropped += 1
+            return
+        self.queue.append((self.clock(), msg))
+        self.received += 1
+
+    def on_error(self, exc: Exception) -> None:
+        with self._lock:
+            self.errors += 1
+            self.last_error = exc
+            self.last_error_errno = error_errno(exc)
+            self.last_error_t = self.clock()
+            if self.last_error_errno in FATAL_ERRNOS:
+                self.fatal_errors += 1
+        time.sleep(ERROR_BACKOFF_S)
+
+    def drain(self, limit: int | None = None) -> list[tuple[float, can.Message]]:
+        """Everything queued so far (oldest first), at most ``limit`` frames."""
+        q = self.queue
+        out = []
+        n = len(q) if limit is None else min(len(q), limit)
+        for _ in range(n):
+            out.append(q.popleft())
+        return out
+
+    def stop(self) -> None:
+        pass

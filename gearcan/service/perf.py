@@ -1,0 +1,336 @@
+"""`gearcan perf`: benchmarks of the running daemon on python-can's virtual bus (figures, never assertions).
+
+1. Latency, with steady traffic (EngineData 100/s, WheelSpeeds 50/s):
+   - *tick processing*: tick deadline -> output frame sent (wake-up, drain, decode, hold, estimator step, encode,
+     E2E, send); the gateway's own delay, target p99 <= 1 ms;
+   - *input received -> output sent*: from the listener's receive stamp of each input frame to the send of the
+     first output frame that carries it; includes the sample-and-hold wait for the next tick (0..1 period by design).
+2. Highest sustained input rate with 90 % irrelevant IDs: rates go up until a tick is missed or a relevant frame is
+   lost (queue drop or not decoded). The sender thread shares the machine; on the virtual bus python-can filters in
+   software in the reader thread (SocketCAN filters in the kernel).
+3. CPU of the gateway's threads (main loop + reader), from /proc, at ~300 relevant + 2000 irrelevant frames/s.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+import cantools
+import numpy as np
+
+from gearcan.config.service import load_service_config
+from gearcan.service.build import build_gateway
+from gearcan.service.daemon import Daemon
+from gearcan.service.sdnotify import SdNotifier
+from gearcan.service.signals import SignalFlags
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = REPO / "config" / "demo.yaml"
+
+
+@dataclass
+class PerfResult:
+    compute_tick_ms: dict[str, float] = field(default_factory=dict)
+    latency_tick_ms: dict[str, float] = field(default_factory=dict)
+    latency_rx_tx_ms: dict[str, float] = field(default_factory=dict)
+    rates: list[dict[str, Any]] = field(default_factory=list)
+    max_rate_fps: float = 0.0
+    cpu: dict[str, float] = field(default_factory=dict)
+    machine: dict[str, Any] = field(default_factory=dict)
+
+
+class _Traffic(threading.Thread):
+    """Sends relevant frames (EngineData/WheelSpeeds with plausible values) and irrelevant ones at fixed rates,
+    in bursts every ``slot_s``."""
+
+    def __init__(self, bus: can.BusABC, dbc: Path, relevant_fps: float, other_fps: float, slot_s: float = 0.002):
+        super().__init__(name="gearcan-perf-traffic", daemon=True)
+        db = cantools.database.load_file(str(dbc))
+        eng, whl = db.get_message_by_name("EngineData"), db.get_message_by_name("WheelSpeeds")
+        self.eng = bytes(
+            eng.encode(
+                {"EngineSpeed": 2000, "EngineTorque": 80, "EngineTorqueValid": 1, "ClutchPedal": 0, "EngineAlive": 0}
+            )
+        )
+        self.whl = bytes(
+            whl.encode(
+                {
+                    **{f"WheelSpeed{p}": 48.0 for p in ("FL", "FR", "RL", "RR")},
+                    **{f"WheelFault{p}": 0 for p in ("FL", "FR", "RL", "RR")},
+                }
+            )
+        )
+        self.bus = bus
+        self.relevant_fps = relevant_fps
+        self.other_fps = other_fps
+        self.slot_s = slot_s
+        self.stop_event = threading.Event()
+        self.sent_relevant = 0
+        self.sent_engine = 0
+        self.sent_other = 0
+        self.send_t: dict[int, float] = {}
+
+    def run(self) -> None:
+        t0 = time.monotonic()
+        rel_acc = oth_acc = 0.0
+        k = 0
+        other_ids = [0x200 + i for i in range(64)]
+        while not self.stop_event.is_set():
+            k += 1
+            due = t0 + k * self.slot_s
+            d = due - time.monotonic()
+            if d > 0:
+                time.sleep(d)
+            rel_acc += self.relevant_fps * self.slot_s
+            oth_acc += self.other_fps * self.slot_s
+            while rel_acc >= 1.0:
+                rel_acc -= 1.0
+                is_eng = self.sent_relevant % 3 != 2  # 2/3 engine (10 ms), 1/3 wheels (20 ms), as on the car
+                msg = can.Message(
+                    arbitration_id=0x100 if is_eng else 0x1A0,
+                    is_extended_id=False,
+                    data=self.eng if is_eng else self.whl,
+                )
+                self.bus.send(msg)
+                self.sent_relevant += 1
+                self.sent_engine += is_eng
+            while oth_acc >= 1.0:
+                oth_acc -= 1.0
+                self.bus.send(
+                    can.Message(arbitration_id=other_ids[self.sent_other % 64], is_extended_id=False, data=b"\x55" * 8)
+                )
+                self.sent_other += 1
+
+
+def _thread_cpu_s(tid: int) -> float:
+    try:
+        with open(f"/proc/self/task/{tid}/stat") as f:
+            parts = f.read().rsplit(")", 1)[1].split()
+        return (int(parts[11]) + int(parts[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return math.nan
+
+
+class _Session:
+    """A daemon in a thread on a fresh virtual channel, plus a traffic bus."""
+
+    def __init__(self, config: Path, name: str, rt_priority: int = 0) -> None:
+        cfg = load_service_config(config)
+        from dataclasses import replace
+
+        channel = f"gearcan-perf-{name}-{os.getpid()}-{time.monotonic_ns()}"
+        cfg = replace(cfg, bus=replace(cfg.bus, interface="virtual", channel=channel))
+        if rt_priority:
+            cfg = replace(cfg, runtime=replace(cfg.runtime, realtime_priority=rt_priority))
+        self.cfg = cfg
+        self.gw = build_gateway(cfg)
+        self.daemon = Daemon(self.gw, notifier=SdNotifier({}), flags=SignalFlags())
+        self.thread = threading.Thread(target=self.daemon.run, daemon=True)
+        self.bus = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+
+    def __enter__(self) -> _Session:
+        self.thread.start()
+        if not self.daemon.ready.wait(5):
+            raise RuntimeError("perf: gateway did not start")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.daemon.flags.stop.set()
+        self.thread.join(3)
+        self.bus.shutdown()
+
+    def reader_tid(self) -> int | None:
+        n = self.daemon.notifier
+        for r in getattr(n, "_readers", []) if n is not None else []:
+            if isinstance(r, threading.Thread):
+                return r.native_id
+        return None
+
+
+def _pct(values: list[float]) -> dict[str, float]:
+    if not values:
+        return {}
+    a = np.asarray(values) * 1000.0
+    return {
+        "n": float(a.size),
+        "p50": float(np.percentile(a, 50)),
+        "p99": float(np.percentile(a, 99)),
+        "max": float(a.max()),
+    }
+
+
+def measure_compute(config: Path, maneuver: str = "upshift-1-5") -> dict[str, float]:
+    """CPU cost of one tick without I/O or scheduling: feed the tick's frames + tick + encode, in lock-step on a
+    simulated run (perf_counter around each tick)."""
+    from gearcan.canio.simtraffic import messages_from_run
+    from gearcan.core.hold import tick_grid
+    from gearcan.sim import simulate
+
+    gw = build_gateway(load_service_config(config))
+    run = simulate(maneuver, seed=0)
+    msgs = sorted(messages_from_run(run), key=lambda m: m.timestamp)
+    ticks = tick_grid(0.0, float(run.duration_s), gw.encoder.spec.period_s)
+    p = gw.pipeline
+    p.t_start_s = 0.0
+    cost: list[float] = []
+    i = 0
+    pc = time.perf_counter
+    for t in ticks:
+        c0 = pc()
+        while i < len(msgs) and msgs[i].timestamp <= t:
+            p.feed(msgs[i], msgs[i].timestamp)
+            i += 1
+        p.tick(float(t))
+        cost.append(pc() - c0)
+    return _pct(cost[20:])
+
+
+def measure_latency(config: Path, duration_s: float, rt: int = 0) -> tuple[dict[str, float], dict[str, float]]:
+    tick_lat: list[float] = []
+    rx_tx: list[float] = []
+    with _Session(config, "lat", rt) as s:
+        d = s.daemon
+        d.record_rx = True
+
+        def sent(frame: can.Message, now: float) -> None:
+            tick_lat.append(now - d.tick_t)
+            if d.tick_rx:
+                rx_tx.extend(now - t for t in d.tick_rx)
+
+        d._on_frame_sent = sent
+        traffic = _Traffic(s.bus, s.cfg.dbc_files[0], relevant_fps=150, other_fps=0)
+        traffic.start()
+        time.sleep(duration_s)
+        traffic.stop_event.set()
+        traffic.join(2)
+    return _pct(tick_lat[10:]), _pct(rx_tx[10:])
+
+
+def measure_rate(config: Path, fps: float, duration_s: float, rt: int = 0) -> dict[str, Any]:
+    with _Session(config, f"rate{int(fps)}", rt) as s:
+        d = s.daemon
+        time.sleep(0.2)
+        missed0, skipped0 = d.stats.ticks_missed, d.stats.ticks_skipped
+        upd0 = d.pipeline.stats.updates[0]
+        traffic = _Traffic(s.bus, s.cfg.dbc_files[0], relevant_fps=0.1 * fps, other_fps=0.9 * fps)
+        t0 = time.monotonic()
+        traffic.start()
+        time.sleep(duration_s)
+        traffic.stop_event.set()
+        traffic.join(2)
+        wall = time.monotonic() - t0
+        time.sleep(0.1)  # let the last frames through
+        sent_total = traffic.sent_relevant + traffic.sent_other
+        engine_used = d.pipeline.stats.updates[0] - upd0
+        return {
+            "target_fps": fps,
+            "achieved_fps": sent_total / wall,
+            "missed_ticks": d.stats.ticks_missed - missed0 + d.stats.ticks_skipped - skipped0,
+            "queue_drops": d.listener.dropped,
+            "relevant_lost": traffic.sent_engine - engine_used,
+            "ok": d.stats.ticks_missed == missed0
+            and d.stats.ticks_skipped == skipped0
+            and d.listener.dropped == 0
+            and traffic.sent_engine == engine_used
+            and sent_total / wall >= 0.9 * fps,
+        }
+
+
+def measure_cpu(
+    config: Path, duration_s: float, relevant_fps: float = 300, other_fps: float = 2000, rt: int = 0
+) -> dict[str, float]:
+    with _Session(config, "cpu", rt) as s:
+        time.sleep(0.2)
+        tids = [t for t in (s.daemon.loop_thread_id, s.reader_tid()) if t is not None]
+        traffic = _Traffic(s.bus, s.cfg.dbc_files[0], relevant_fps=relevant_fps, other_fps=other_fps)
+        traffic.start()
+        time.sleep(0.3)
+        c0 = [_thread_cpu_s(t) for t in tids]
+        t0 = time.monotonic()
+        time.sleep(duration_s)
+        c1 = [_thread_cpu_s(t) for t in tids]
+        wall = time.monotonic() - t0
+        traffic.stop_event.set()
+        traffic.join(2)
+        loop = (c1[0] - c0[0]) / wall if tids else math.nan
+        reader = (c1[1] - c0[1]) / wall if len(tids) > 1 else math.nan
+        return {
+            "relevant_fps": relevant_fps,
+            "other_fps": other_fps,
+            "loop_pct": 100 * loop,
+            "reader_pct": 100 * reader,
+            "total_pct": 100 * (loop + reader),
+        }
+
+
+def run_perf(config: Path = DEFAULT_CONFIG, quick: bool = False, max_rate: float = 32000, rt: int = 0) -> PerfResult:
+    res = PerfResult()
+    res.machine = {
+        "cpus": os.cpu_count(),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+        "python": os.sys.version.split()[0],
+        "sched_fifo_priority": rt,
+    }
+    res.compute_tick_ms = measure_compute(config)
+    res.latency_tick_ms, res.latency_rx_tx_ms = measure_latency(config, 1.0 if quick else 5.0, rt)
+    fps = 2000.0
+    while fps <= max_rate:
+        r = measure_rate(config, fps, 0.5 if quick else 2.0, rt)
+        res.rates.append(r)
+        if not r["ok"]:
+            break
+        res.max_rate_fps = fps
+        fps *= 2 if quick else 1.5
+    res.cpu = measure_cpu(config, 1.0 if quick else 5.0, rt=rt)
+    return res
+
+
+def format_table(res: PerfResult) -> str:
+    lt, lr, c, cc = res.latency_tick_ms, res.latency_rx_tx_ms, res.cpu, res.compute_tick_ms
+    rows = [
+        (
+            "compute per tick (decode+hold+step+encode, no I/O) p50 / p99 [ms]",
+            f"{cc.get('p50', math.nan):.3f} / {cc.get('p99', math.nan):.3f}",
+            "-",
+        ),
+        (
+            "tick deadline -> output sent p50 / p99 / max [ms]",
+            f"{lt.get('p50', math.nan):.3f} / {lt.get('p99', math.nan):.3f} / {lt.get('max', math.nan):.2f}",
+            "p99 <= 1 ms",
+        ),
+        (
+            "input received -> output sent p50 / p99 [ms] (incl. hold wait)",
+            f"{lr.get('p50', math.nan):.2f} / {lr.get('p99', math.nan):.2f}",
+            "<= period + 1 ms",
+        ),
+        ("max sustained input rate, 90 % irrelevant IDs [frames/s]", f"{res.max_rate_fps:.0f}", ">= 8000"),
+        (
+            "CPU at 300 relevant + 2000 other frames/s [% of a core]",
+            f"{c.get('total_pct', math.nan):.1f} (loop {c.get('loop_pct', math.nan):.1f}, reader {c.get('reader_pct', math.nan):.1f})",
+            "<= 10 %",
+        ),
+    ]
+    w = max(len(r[0]) for r in rows)
+    lines = [f"{'measure':<{w}}  {'value':<28}  target", "-" * (w + 40)]
+    lines += [f"{a:<{w}}  {b:<28}  {t}" for a, b, t in rows]
+    lines.append("")
+    lines.append(
+        "rate steps: "
+        + ", ".join(
+            f"{r['target_fps']:.0f}/s {'ok' if r['ok'] else 'FAIL'} (missed {r['missed_ticks']}, drops {r['queue_drops']}, lost {r['relevant_lost']})"
+            for r in res.rates
+        )
+    )
+    lines.append(f"machine: {res.machine}")
+    return "\n".join(lines)
+
+
+def as_dict(res: PerfResult) -> dict[str, Any]:
+    return asdict(res)

@@ -1,0 +1,268 @@
+"""simulate(): one maneuver through the plant and the sensor/CAN models, returned as a SimRun (truth + frames)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .driver import Driver
+from .maneuvers import NAMED, ManeuverSpec, random_spec, rough_road, run_steps
+from .params import DEFAULT_PLANT, PlantVehicle
+from .plant import PlantRecord, integrate
+from .sensors import SensorConfig, engine_signals, frame_times, gear_signal, wheel_signals
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth on the plant grid (1 ms): the paper's location (gear i engaged AND clutch locked -> i,
+    R -> -1, else N = 0), the lever (0 = neutral), the clutch state (0 open, 1 locked, 2 slipping+, 3 slipping-),
+    the engaged gear in the gearbox, the true crank speed, the mean driven-wheel speed and the vehicle speed."""
+
+    t_s: np.ndarray
+    location: np.ndarray
+    lever: np.ndarray
+    clutch: np.ndarray
+    engaged: np.ndarray
+    omega_e_rad_s: np.ndarray
+    omega_w_rad_s: np.ndarray
+    v_mps: np.ndarray
+    dt_s: float = 0.001
+
+    def _index(self, t_s: Any) -> np.ndarray:
+        t = np.asarray(t_s, dtype=float)
+        idx = np.floor(t / self.dt_s + 1e-9).astype(np.int64)
+        return np.clip(idx, 0, self.t_s.size - 1)
+
+    def location_at(self, t_s: Any) -> np.ndarray:
+        """True location at or before each time (int8)."""
+        return self.location[self._index(t_s)]
+
+    def lever_at(self, t_s: Any) -> np.ndarray:
+        """Lever position at or before each time (int8)."""
+        return self.lever[self._index(t_s)]
+
+    def clutch_at(self, t_s: Any) -> np.ndarray:
+        """Clutch state at or before each time (int8)."""
+        return self.clutch[self._index(t_s)]
+
+
+@dataclass(frozen=True)
+class EngineFrames:
+    """EngineData frames actually sent (10 ms): rpm at 0.25 rpm/bit, the ECU's torque estimate (NaN when not
+    sent), its validity and the clutch pedal switch."""
+
+    t_s: np.ndarray
+    rpm: np.ndarray
+    torque_Nm: np.ndarray
+    torque_valid: np.ndarray
+    clutch_pressed: np.ndarray
+
+
+@dataclass(frozen=True)
+class AbsFrames:
+    """WheelSpeeds/BrakeStatus frames (20 ms): wheel speeds (m, 4) FL FR RL RR in km/h at 0.01 km/h (0 below the
+    tooth-counting limit), per-wheel faults, master cylinder pressure, direction (0 unknown, 1 fwd, -1 rev)."""
+
+    t_s: np.ndarray
+    wheel_kmh: np.ndarray
+    wheel_fault: np.ndarray
+    brake_pressure_bar: np.ndarray
+    direction: np.ndarray
+
+
+@dataclass(frozen=True)
+class TransmissionFrames:
+    """TransmissionStatus frames (20 ms): the gearbox's engaged gear (location codes, regardless of the clutch)."""
+
+    t_s: np.ndarray
+    gear: np.ndarray
+
+
+@dataclass(frozen=True)
+class BodyFrames:
+    """BodyStatus frames (100 ms): reverse light (lever in R)."""
+
+    t_s: np.ndarray
+    reverse_light: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimRun:
+    """One simulated maneuver: ground truth, the frames on the bus, and metadata (variations, plant)."""
+
+    maneuver: str
+    seed: int
+    truth: Truth
+    engine: EngineFrames
+    abs: AbsFrames
+    transmission: TransmissionFrames
+    body: BodyFrames
+    meta: dict[str, Any] = field(default_factory=dict)
+    duration_s: float = 0.0
+
+
+_OVERRIDE_KEYS = {
+    "torque_signal",
+    "kb_scale",
+    "input_delay_frames",
+    "wheel_delay_frames",
+    "missing_wheel",
+    "torque_scale",
+    "plant",
+    "sensors",
+    "loss_prob",
+    "jitter_s",
+    "noise",
+    "mass_factor",
+    "slope",
+    "diagnostics",
+}
+
+
+def _resolve(maneuver: str | ManeuverSpec, seed: int) -> ManeuverSpec:
+    if isinstance(maneuver, ManeuverSpec):
+        return maneuver
+    if maneuver in NAMED:
+        return dataclasses.replace(NAMED[maneuver], seed=seed)
+    if maneuver.startswith("random-") and maneuver[7:].isdigit():
+        return random_spec(int(maneuver[7:]), seed)
+    from gearcan.errors import InputError
+
+    raise InputError(f"unknown maneuver {maneuver!r}; named: {', '.join(NAMED)}")
+
+
+def simulate(maneuver: str | ManeuverSpec, seed: int = 0, **overrides: Any) -> SimRun:
+    """Simulate ``maneuver`` (a name or a spec). Deterministic for (spec, seed).
+
+    ``simulate("paper-launch", seed=s)`` and ``simulate("random-017", seed=s)`` equal ``simulate(spec)`` for the
+    spec of that name in ``suite(..., seed=s)``; for a spec a non-zero ``seed`` re-draws the sensor/network noise.
+    For named maneuvers the seed changes only the sensors and the network (the physics is nominal).
+
+    Overrides: ``torque_signal=False`` (no torque on CAN), ``kb_scale=(k, b)`` (extra plant stiffness/damping
+    factors), ``input_delay_frames=n`` (engine and ABS frames carry values n frames old), ``wheel_delay_frames=n``
+    (ABS only), ``missing_wheel="FL"`` (faulted, 0), ``torque_scale=x`` (torque estimate times x),
+    ``loss_prob``, ``jitter_s``, ``noise``, ``mass_factor``, ``slope``, ``plant=PlantVehicle``,
+    ``sensors=SensorConfig``, ``diagnostics=True`` (keeps the PlantRecord in ``meta['record']``).
+    """
+    unknown = set(overrides) - _OVERRIDE_KEYS
+    if unknown:
+        raise TypeError(f"unknown simulate() overrides: {sorted(unknown)}")
+    spec = _resolve(maneuver, seed)
+    by_name = not isinstance(maneuver, ManeuverSpec)
+    # a name with a seed gives the same run as the spec of suite(..., seed): the spec carries the seed
+    extra = [] if (by_name or seed == 0) else [seed]
+    rng = np.random.default_rng([spec.seed, *extra, 40503])
+    base: PlantVehicle = overrides.get("plant", DEFAULT_PLANT)
+    kf, bf = overrides.get("kb_scale", (1.0, 1.0))
+    mass_factor = overrides.get("mass_factor", spec.mass_factor)
+    plant = base.scaled(
+        k_factor=spec.k_factor * kf,
+        b_factor=spec.b_factor * bf,
+        inertia_factor=spec.inertia_factor,
+        mass_factor=mass_factor,
+    )
+    if spec.tire_radius_factor != 1.0:
+        plant = dataclasses.replace(plant, tire_radius_m=plant.tire_radius_m * spec.tire_radius_factor)
+    slope = overrides.get("slope", spec.slope)
+    noise = overrides.get("noise", spec.noise)
+    dt = 0.001
+    n_max = int(round(spec.max_s / dt)) + 1
+    rough_f = rough_r = diff_f = diff_r = None
+    if spec.rough > 0:
+        rough_f, rough_r, diff_f, diff_r = rough_road(n_max, dt, spec.rough, rng)
+    driver = Driver(spec.style)
+    rec: PlantRecord = integrate(
+        plant,
+        lambda d: run_steps(d, spec.steps),
+        driver,
+        init=spec.init,
+        slope=slope,
+        dt_s=dt,
+        max_s=spec.max_s,
+        rough_front=None if rough_f is None else rough_f.tolist(),
+        rough_rear=None if rough_r is None else rough_r.tolist(),
+        diagnostics=bool(overrides.get("diagnostics")),
+    )
+    n = rec.t_s.size
+    duration = n * dt
+    base_cfg: SensorConfig = overrides.get("sensors", SensorConfig())
+    radius_err = tuple(float(x) for x in rng.normal(0.0, 0.002, size=4) * min(noise, 1.5))
+    cfg = dataclasses.replace(
+        base_cfg,
+        torque_bias=base_cfg.torque_bias + spec.torque_bias,
+        torque_signal=bool(overrides.get("torque_signal", base_cfg.torque_signal)),
+        torque_scale=float(overrides.get("torque_scale", base_cfg.torque_scale)),
+        input_delay_frames=int(overrides.get("input_delay_frames", base_cfg.input_delay_frames)),
+        wheel_delay_frames=int(overrides.get("wheel_delay_frames", base_cfg.wheel_delay_frames)),
+        missing_wheel=overrides.get("missing_wheel", base_cfg.missing_wheel),
+        loss_prob=float(overrides.get("loss_prob", base_cfg.loss_prob)),
+        jitter_s=float(overrides.get("jitter_s", base_cfg.jitter_s)),
+        rpm_noise_rpm=base_cfg.rpm_noise_rpm * noise,
+        tooth_error_rel=base_cfg.tooth_error_rel * noise,
+        torque_noise_Nm=base_cfg.torque_noise_Nm * noise,
+        wheel_radius_errors=radius_err,
+        clutch_switch_pedal=plant.clutch_switch_pedal,
+    )
+    t_eng = frame_times(duration, cfg.engine_period_s, rng, cfg.jitter_s, cfg.loss_prob)
+    t_abs = frame_times(duration, cfg.abs_period_s, rng, cfg.jitter_s, cfg.loss_prob)
+    t_trn = frame_times(duration, cfg.transmission_period_s, rng, cfg.jitter_s, cfg.loss_prob)
+    t_body = frame_times(duration, cfg.body_period_s, rng, cfg.jitter_s, cfg.loss_prob)
+    eng = engine_signals(rec, t_eng, cfg, rng, plant.friction_Nm)
+    whl = wheel_signals(
+        rec,
+        t_abs,
+        cfg,
+        rng,
+        abs_radius_m=plant.abs_radius_m,
+        true_radius_m=plant.tire_radius_m,
+        diff_front=None if diff_f is None else diff_f[:n],
+        diff_rear=None if diff_r is None else diff_r[:n],
+        teeth=plant.wheel_teeth,
+    )
+    truth = Truth(
+        t_s=rec.t_s,
+        location=rec.location,
+        lever=rec.lever,
+        clutch=rec.clutch,
+        engaged=rec.engaged,
+        omega_e_rad_s=rec.omega_e_rad_s,
+        omega_w_rad_s=rec.omega_w_rad_s,
+        v_mps=rec.v_mps,
+        dt_s=dt,
+    )
+    body_idx = np.clip(np.floor(t_body / dt).astype(np.int64), 0, n - 1)
+    meta: dict[str, Any] = {
+        "plant": plant.name,
+        "description": spec.description,
+        "mass_kg": plant.mass_kg,
+        "slope": slope,
+        "rough": spec.rough,
+        "k_factor": spec.k_factor * kf,
+        "b_factor": spec.b_factor * bf,
+        "inertia_factor": spec.inertia_factor,
+        "torque_bias": cfg.torque_bias,
+        "torque_scale": cfg.torque_scale,
+        "noise": noise,
+        "tire_radius_m": plant.tire_radius_m,
+        "abs_radius_m": plant.abs_radius_m,
+        "taus": dict(zip((1, 2, 3, 4, 5, -1), plant.taus, strict=True)),
+        "style": dataclasses.asdict(spec.style),
+        "spec_seed": spec.seed,
+        "overrides": {k: v for k, v in overrides.items() if k not in ("plant", "sensors")},
+    }
+    if overrides.get("diagnostics"):
+        meta["record"] = rec
+    return SimRun(
+        maneuver=spec.name,
+        seed=seed if (by_name or seed != 0) else spec.seed,
+        truth=truth,
+        engine=EngineFrames(t_s=t_eng, **eng),
+        abs=AbsFrames(t_s=t_abs, **whl),
+        transmission=TransmissionFrames(t_s=t_trn, gear=gear_signal(rec, t_trn, cfg)),
+        body=BodyFrames(t_s=t_body, reverse_light=rec.lever[body_idx] == -1),
+        meta=meta,
+        duration_s=duration,
+    )

@@ -1,0 +1,325 @@
+"""The daemon on python-can's virtual bus, in real time (scaled), with the plant playing the ECUs."""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import can
+import pytest
+from gw_helpers import (
+    PERIOD_S,
+    OutputCapture,
+    check_counters,
+    lockstep,
+    traffic,
+    unique_channel,
+    write_config,
+)
+
+from gearcan.canio.bus import open_bus
+from gearcan.canio.decoder import BadInput
+from gearcan.canio.signalmap import ENGINE_SPEED, WHEEL_SPEED
+from gearcan.config.service import BusConfig, load_service_config
+from gearcan.core.hold import tick_grid
+from gearcan.service.build import build_gateway
+from gearcan.service.daemon import Daemon
+from gearcan.service.player import Player
+from gearcan.service.sdnotify import SdNotifier
+from gearcan.service.signals import SignalFlags
+from gearcan.sim import simulate
+
+SCALE = 2.0
+
+
+@pytest.fixture(scope="module")
+def paper_launch():
+    run = simulate("paper-launch", seed=0)
+    return run, traffic(run)
+
+
+class Harness:
+    def __init__(self, daemon: Daemon, channel: str, capture: OutputCapture, ecu: can.BusABC) -> None:
+        self.daemon = daemon
+        self.channel = channel
+        self.capture = capture
+        self.ecu = ecu
+
+    def play(self, msgs: list[can.Message], scale: float = SCALE) -> Player:
+        p = Player(self.ecu, msgs, time_scale=scale)
+        p.start()
+        return p
+
+    def wait_for(self, cond, timeout: float = 5.0) -> bool:
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            if cond():
+                return True
+            time.sleep(0.005)
+        return False
+
+
+@contextlib.contextmanager
+def running(tmp_path: Path, scale: float = SCALE, bus_factory=None, **changes: Any) -> Iterator[Harness]:
+    """The daemon in a thread on a fresh virtual channel. Input timeouts are raised to 300 ms so that CPU stalls of
+    this shared machine do not show up as input timeouts (the test asserts no timing)."""
+    changes = {"signals": {n: {"timeout_ms": 300} for n in ("engine_speed", "wheel_speed", "engine_torque")}, **changes}
+    channel = unique_channel()
+    path = write_config(tmp_path, channel, **changes)
+    gw = build_gateway(load_service_config(path))
+    daemon = Daemon(
+        gw, config_path=path, notifier=SdNotifier({}), flags=SignalFlags(), time_scale=scale, bus_factory=bus_factory
+    )
+    th = threading.Thread(target=daemon.run, daemon=True)
+    capture = OutputCapture()
+    cap_bus = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+    ecu = can.Bus(interface="virtual", channel=channel, ignore_config=True, preserve_timestamps=True)
+    notifier = can.Notifier(cap_bus, [capture], timeout=0.05)
+    th.start()
+    try:
+        assert daemon.ready.wait(5), "daemon did not become ready"
+        yield Harness(daemon, channel, capture, ecu)
+    finally:
+        daemon.flags.stop.set()
+        th.join(2)
+        notifier.stop()
+        cap_bus.shutdown()
+        ecu.shutdown()
+        assert not th.is_alive()
+
+
+def test_real_time_output_is_cyclic_protected_and_follows_the_offline_pipeline(tmp_path, paper_launch) -> None:
+    run, msgs = paper_launch
+    part = [m for m in msgs if m.timestamp <= 6.0]
+    with running(tmp_path) as h:
+        player = h.play(part)
+        player.join(10)
+        time.sleep(0.05)
+        frames = h.capture.snapshot()
+        d = h.daemon
+        stats = d.pipeline.stats
+    assert player.sent == len(part)
+    # every valid input frame arrived and was used (no drop, nothing lost)
+    assert d.listener.dropped == 0
+    n_engine = sum(1 for m in part if m.arbitration_id == 0x100)
+    n_wheel = sum(1 for m in part if m.arbitration_id == 0x1A0)
+    assert stats.updates[ENGINE_SPEED] == n_engine
+    assert stats.updates[WHEEL_SPEED] == n_wheel - sum(int(any(r)) for r in run.abs.wheel_fault[:n_wheel])
+    # cyclic: one frame sent per tick, each received (no timed assertion: missed ticks are only reported)
+    assert d.stats.tx_ok == stats.ticks - d.stats.ticks_missed == len(frames)
+    assert all(f.crc_ok for f in frames)
+    check_counters(frames, max_step=1 if d.stats.ticks_missed == 0 else 14)
+    # the decoded gear follows the lock-step pipeline on the same traffic (real-time sampling differs slightly)
+    gw2 = build_gateway(load_service_config(tmp_path / "gw.yaml"))
+    ticks = tick_grid(0.0, 6.0, PERIOD_S)
+    ref = [r.gear for r in lockstep(gw2.pipeline, part, ticks)]
+    valid = [f for f in frames if f.status in (1, 2)]
+    assert len(valid) > 0.5 * len(frames)
+    t_first = part[0].timestamp
+    agree = 0
+    for f in valid:
+        k = int(round(((f.t_s - player.t_start) * SCALE + t_first) / PERIOD_S))
+        agree += f.gear in ref[max(k - 3, 0) : k + 4]
+    assert agree >= 0.85 * len(valid)
+
+
+def _frame(t: float, fid: int, data: bytes, **kw: Any) -> can.Message:
+    return can.Message(timestamp=t, arbitration_id=fid, is_extended_id=False, data=data, **kw)
+
+
+def test_every_bad_input_kind_is_counted_and_output_keeps_flowing(tmp_path, paper_launch) -> None:
+    import cantools
+    from gw_helpers import EXAMPLE_DBC
+
+    db = cantools.database.load_file(str(EXAMPLE_DBC))
+    eng = db.get_message_by_name("EngineData")
+    whl = db.get_message_by_name("WheelSpeeds")
+    run, msgs = paper_launch
+    part = [m for m in msgs if m.timestamp <= 4.0]
+    with running(tmp_path, bus={"kernel_filters": False}) as h:
+        player = h.play(part)
+        time.sleep(1.0)
+        status_before = h.capture.snapshot()[-1].status
+        sim_now = (time.monotonic() - player.t_start) * SCALE + part[0].timestamp
+        # bad frames built from the plant's current values, so that only the injected fault differs
+        last_eng = next(m for m in reversed(part) if m.arbitration_id == 0x100 and m.timestamp <= sim_now)
+        good = dict(eng.decode(last_eng.data, decode_choices=False))
+        bad = [
+            can.Message(is_error_frame=True, arbitration_id=0x040, is_extended_id=False),
+            can.Message(is_remote_frame=True, arbitration_id=0x100, is_extended_id=False, dlc=8),
+            _frame(0, 0x555, bytes(8)),
+            _frame(0, 0x100, bytes(4)),
+            can.Message(arbitration_id=0x100, is_extended_id=False, is_fd=True, data=bytes(12)),
+            _frame(0, 0x100, eng.encode({**good, "EngineSpeed": 9000})),  # absurd (> 7000 rpm)
+            _frame(0, 0x100, eng.encode({**good, "EngineTorqueValid": 0})),  # torque flagged invalid
+            _frame(
+                0,
+                0x1A0,
+                whl.encode(
+                    {
+                        **{f"WheelSpeed{p}": 10 for p in "FL FR RL RR".split()},
+                        **{f"WheelFault{p}": int(p == "FL") for p in "FL FR RL RR".split()},
+                    }
+                ),
+            ),
+            _frame(sim_now - 1.0, 0x100, eng.encode(good)),  # timestamp 1 s in the past: backwards
+        ]
+        t_inject = time.monotonic()
+        for m in bad:
+            with player.lock:  # between two plant frames, with the timestamp of the plant's last one: not backwards
+                m.timestamp = m.timestamp or player.last_timestamp.get(m.arbitration_id, sim_now)
+                h.ecu.send(m)
+            time.sleep(0.002)
+        time.sleep(0.2)
+        t_check = time.monotonic()
+        player.join(10)
+        time.sleep(0.05)
+        frames = h.capture.snapshot()
+        d = h.daemon
+        counts = list(d.pipeline.decoder.bad_counts)
+    for kind in (
+        BadInput.ERROR_FRAME,
+        BadInput.REMOTE_FRAME,
+        BadInput.UNKNOWN_ID,
+        BadInput.SHORT_DLC,
+        BadInput.LONG_DLC,
+        BadInput.ABSURD_VALUE,
+        BadInput.TIME_BACKWARDS,
+    ):
+        assert counts[kind] >= 1, kind.name
+    assert counts[BadInput.FLAGGED_INVALID] >= 2
+    # no valid frame lost: every engine frame of the plant updated the engine speed, plus the injected frame whose
+    # torque is flagged invalid (its engine speed is fine and used)
+    n_engine = sum(1 for m in part if m.arbitration_id == 0x100)
+    assert d.pipeline.stats.updates[ENGINE_SPEED] == n_engine + 1
+    # output kept flowing with the same status: isolated bad frames do not change it
+    during = [f for f in frames if t_inject <= f.t_s <= t_check]
+    assert len(during) > 10
+    assert status_before in (1, 2) and all(f.status in (1, 2) for f in during), [(f.status, f.gear) for f in during]
+    assert all(f.crc_ok for f in frames)
+    assert d.listener.dropped == 0
+
+
+def test_input_timeout_then_recovery(tmp_path, paper_launch) -> None:
+    run, msgs = paper_launch
+    first = [m for m in msgs if m.timestamp <= 3.0]
+    with running(tmp_path) as h:
+        h.play(first).join(10)
+        assert h.wait_for(lambda: h.capture.snapshot()[-1].status == 3, 2), "no input timeout status"
+        time.sleep(0.2)
+        frames = h.capture.snapshot()
+        timeout_frames = [f for f in frames[-10:]]
+        assert all(f.status == 3 and f.gear == 15 and f.confidence == 0 for f in timeout_frames)
+        assert len({f.counter for f in timeout_frames}) == 1  # no estimate -> counter frozen
+        assert all(f.timed_out & 0b11 == 0b11 for f in timeout_frames)  # engine and wheel speed bits
+        n_before = len(frames)
+        # the ECUs come back: shift the rest of the maneuver to 'now' on the ECUs' clock
+        rest = [m for m in msgs if 3.0 < m.timestamp <= 6.0]
+        h.play(rest).join(10)
+        time.sleep(0.05)
+        frames = h.capture.snapshot()[n_before:]
+    assert frames, "output stopped"
+    assert any(f.status in (1, 2) for f in frames), "did not recover"
+    assert len({f.counter for f in frames}) > 5
+
+
+def test_sighup_reload_switches_tuning_without_an_output_gap(tmp_path, paper_launch) -> None:
+    run, msgs = paper_launch
+    part = [m for m in msgs if m.timestamp <= 5.0]
+    with running(tmp_path) as h:
+        old = h.daemon.pipeline.estimator
+        player = h.play(part)
+        time.sleep(1.0)
+        write_config(tmp_path, h.channel, estimator={"tuning": {"t_delay_s": 0.048}})
+        h.daemon.flags.reload = True  # what the SIGHUP handler sets
+        assert h.wait_for(lambda: h.daemon.stats.reloads_ok == 1, 2)
+        assert h.wait_for(lambda: h.daemon.pipeline.estimator is not old, 3), "new estimator never took over"
+        new_est = h.daemon.pipeline.estimator
+        # a broken config on the next SIGHUP: rejected, the service runs on
+        (tmp_path / "gw.yaml").write_text("bus: [unclosed")
+        h.daemon.flags.reload = True
+        assert h.wait_for(lambda: h.daemon.stats.reloads_failed == 1, 2)
+        player.join(10)
+        frames = h.capture.snapshot()
+    assert new_est.tuning.t_delay_s == pytest.approx(0.048)
+    # no gap: a frame for every tick, before, during and after both reloads
+    st = h.daemon.stats
+    assert len(frames) == st.tx_ok == h.daemon.pipeline.stats.ticks - st.ticks_missed
+    check_counters(frames, max_step=1 if st.ticks_missed == 0 else 14)
+    assert h.daemon.pipeline.estimator is new_est
+
+
+def test_bus_is_opened_without_implicit_config(monkeypatch, tmp_path) -> None:
+    monkeypatch.setenv("CAN_INTERFACE", "socketcan")
+    monkeypatch.setenv("CAN_CHANNEL", "vcan-nonexistent")
+    monkeypatch.setenv("CAN_BITRATE", "125000")
+    monkeypatch.setenv("CAN_CONFIG", '{"receive_own_messages": true}')
+    monkeypatch.setenv("HOME", str(tmp_path))
+    (tmp_path / ".canrc").write_text("[default]\ninterface = socketcan\nchannel = vcan-nonexistent\n")
+    ch = unique_channel()
+    bus = open_bus(
+        BusConfig(interface="virtual", channel=ch), [{"can_id": 0x100, "can_mask": 0x7FF, "extended": False}]
+    )
+    try:
+        assert isinstance(bus, can.interfaces.virtual.VirtualBus)
+        assert bus.channel_info.endswith(ch) or ch in str(bus.channel_info)
+        assert bus.filters == [{"can_id": 0x100, "can_mask": 0x7FF, "extended": False}]
+        assert not bus.receive_own_messages
+    finally:
+        bus.shutdown()
+
+
+class FaultyBus(can.BusABC):
+    """A bus whose recv/send raise chosen errnos on demand (what SocketCAN does on down/unregister/ENOBUFS)."""
+
+    instances: list[FaultyBus] = []
+
+    def __init__(self, channel: str) -> None:
+        super().__init__(channel=channel)
+        self.inner = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+        self.rx_errno: int | None = None
+        self.tx_errno: int | None = None
+        self.sent = 0
+        FaultyBus.instances.append(self)
+
+    def _recv_internal(self, timeout):
+        if self.rx_errno is not None:
+            time.sleep(0.01)
+            raise can.CanOperationError("injected", error_code=self.rx_errno)
+        return self.inner.recv(timeout), False
+
+    def send(self, msg, timeout=None) -> None:
+        if self.tx_errno is not None:
+            raise can.CanOperationError("injected send failure", error_code=self.tx_errno)
+        self.sent += 1
+        self.inner.send(msg)
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        self.inner.shutdown()
+
+
+def test_bus_faults_keep_the_service_up_and_it_reconnects(tmp_path) -> None:
+    FaultyBus.instances.clear()
+    ch = unique_channel()
+    with running(tmp_path, scale=1.0, bus_factory=lambda: FaultyBus(ch), runtime={"reconnect_min_s": 0.05}) as h:
+        bus0 = FaultyBus.instances[0]
+        time.sleep(0.2)
+        bus0.tx_errno = errno.ENOBUFS  # no ACK / bus-off: frames dropped, counted, loop runs on
+        time.sleep(0.3)
+        assert h.daemon.stats.tx_enobufs >= 10
+        bus0.tx_errno = None
+        time.sleep(0.1)
+        sent_before = bus0.sent
+        bus0.rx_errno = errno.ENODEV  # interface unregistered: must close and re-create the bus
+        assert h.wait_for(lambda: len(FaultyBus.instances) >= 2 and h.daemon.bus_state == "ok", 5)
+        assert h.daemon.stats.reconnects >= 1
+        bus1 = FaultyBus.instances[-1]
+        assert h.wait_for(lambda: bus1.sent > 20, 3), "output did not resume on the new bus"
+        assert h.daemon.healthy(h.daemon.clock())
+    assert bus0.sent >= sent_before

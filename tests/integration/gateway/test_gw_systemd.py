@@ -1,0 +1,113 @@
+"""systemd integration: sd_notify on a real AF_UNIX datagram socket, with `gearcan run` as a subprocess."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from gw_helpers import REPO, unique_channel, write_config
+
+from gearcan.service.sdnotify import SdNotifier
+
+
+class NotifySocket:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.sock.bind(str(path))
+        self.sock.settimeout(0.1)
+        self.messages: list[str] = []
+        self._stop = threading.Event()
+        self._th = threading.Thread(target=self._run, daemon=True)
+        self._th.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self.sock.recv(4096)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            self.messages.append(data.decode())
+
+    def wait_for(self, line: str, after: int = 0, timeout: float = 20.0, prefix: bool = False) -> int:
+        """Index of the first datagram at or after ``after`` with the line ``line`` (or a line starting with it)."""
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            for i in range(after, len(self.messages)):
+                lines = self.messages[i].split("\n")
+                if line in lines or (prefix and any(x.startswith(line) for x in lines)):
+                    return i
+            time.sleep(0.01)
+        raise AssertionError(f"no {line!r} after #{after}: {self.messages[after:][:20]}")
+
+    def close(self) -> None:
+        self._stop.set()
+        self._th.join(1)
+        self.sock.close()
+
+
+def test_sd_notify_is_a_noop_without_notify_socket() -> None:
+    sd = SdNotifier({})
+    assert not sd.enabled and not sd.notify("READY=1") and sd.watchdog_interval_s is None
+
+
+def test_daemon_lifecycle_ready_status_watchdog_reload_stop(tmp_path: Path) -> None:
+    cfg = write_config(tmp_path, unique_channel(), runtime={"status_interval_s": 0.2})
+    ns = NotifySocket(tmp_path / "notify.sock")
+    env = {**os.environ, "NOTIFY_SOCKET": str(ns.path), "WATCHDOG_USEC": "200000", "PYTHONUNBUFFERED": "1"}
+    env.pop("WATCHDOG_PID", None)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gearcan", "run", "--config", str(cfg)],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        i_ready = ns.wait_for("READY=1")
+        ns.wait_for("STATUS=", i_ready + 1, prefix=True)  # periodic STATUS= after READY=1
+        i_wd = ns.wait_for("WATCHDOG=1", i_ready)
+        ns.wait_for("WATCHDOG=1", i_wd + 1)  # periodic
+        status = [x for m in ns.messages for x in m.split("\n") if x.startswith("STATUS=")]
+        assert any("gear n/a" in m and "bus ok" in m and "drops 0" in m for m in status), status[-3:]
+        proc.send_signal(signal.SIGHUP)
+        i_reload = ns.wait_for("RELOADING=1", i_ready + 1)
+        ns.wait_for("READY=1", i_reload)
+        t_term = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        ns.wait_for("STOPPING=1", i_reload)
+        rc = proc.wait(timeout=5)
+        elapsed = time.monotonic() - t_term
+        print(f"SIGTERM to exit: {elapsed * 1000:.0f} ms")
+        assert rc == 0
+        err = proc.stderr.read() if proc.stderr else ""
+        assert "gearcan running" in err and "gearcan stopped" in err
+        assert "\x1b[" not in err  # plain text when not a TTY
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        ns.close()
+
+
+def test_abstract_socket_address() -> None:
+    name = f"gearcan-test-{os.getpid()}-{time.monotonic_ns()}"
+    srv = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    srv.bind("\0" + name)
+    srv.settimeout(2)
+    try:
+        sd = SdNotifier({"NOTIFY_SOCKET": "@" + name, "WATCHDOG_USEC": "3000000"})
+        assert sd.watchdog_interval_s == 1.5
+        assert sd.ready("hello")
+        assert srv.recv(100) == b"READY=1\nSTATUS=hello"
+    finally:
+        srv.close()

@@ -1,0 +1,40 @@
+"""The direction psi excludes R or the forward gears, in every method, streaming and batch alike."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hm import simulate_gear_schedule
+
+from gearcan.core.psi import allowed_by_direction, allowed_row
+from gearcan.core.registry import METHODS, make_estimator
+from gearcan.core.types import R
+
+
+def test_allowed_masks():
+    gears = (1, 2, R)
+    m = allowed_by_direction(gears, np.array([0.0, 1.0, np.nan]))
+    assert m.tolist() == [[True, True, False], [False, False, True], [True, True, True]]
+    assert allowed_row(gears, 0.0) == (True, True, False)
+    assert allowed_row(gears, 1.0) == (False, False, True)
+    assert allowed_row(gears, float("nan")) is None
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_direction_separates_first_from_reverse(vehicle, method):
+    inputs, _ = simulate_gear_schedule(vehicle, [(1, 3.0)])
+    n = len(inputs)
+    fwd = dataclasses.replace(inputs, reverse=np.zeros(n))
+    back = dataclasses.replace(inputs, reverse=np.ones(n))
+    est = make_estimator(method, vehicle)
+    b_fwd, b_back = est.run(fwd), est.run(back)
+    assert not (b_fwd.location == R).any()
+    assert not (b_back.location > 0).any()
+    assert (b_fwd.location[-50:] == 1).all()
+    # streaming agrees
+    est.reset()
+    rows = [
+        est.step(float(t), float(a), float(b), float(c), reverse=1.0)
+        for t, a, b, c in zip(back.t_s, back.omega_e_rad_s, back.omega_w_rad_s, back.T_e_Nm, strict=True)
+    ]
+    assert [r.location for r in rows] == b_back.location.tolist()

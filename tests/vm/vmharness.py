@@ -1,0 +1,235 @@
+"""The VM test tier's harness: picks where the SocketCAN/systemd scenarios run, installs what that needs, runs them.
+
+Backends, in order (``GEARCAN_VM=native|vm|off`` forces one):
+
+- ``native``: this kernel has CAN (an ``AF_CAN`` raw socket opens and ``ip link add ... type vcan`` works, so we
+  are root on a kernel with the vcan module): the scenario scripts run directly on this machine;
+- ``vm``: otherwise, when qemu and a kernel are installed or installable (``ensure_vm_packages()`` apt-gets
+  qemu-system-x86, linux-image-amd64, busybox-static, can-utils when missing; we must be root), the scripts run
+  inside ``tests/vm/vcan-vm`` (chroot mode for SocketCAN, ``--systemd`` for systemd);
+- ``off``: neither; the tier is skipped with one line saying why.
+
+systemd scenarios run natively only when asked (``GEARCAN_VM_SYSTEMD=native``, PID 1 is systemd and we are root),
+because they install units; by default they use the VM whenever it can run.
+
+Each mode is booted once: a scenario script (``scenarios/socketcan.sh``, ``scenarios/systemd.sh``) runs every
+scenario and writes one ``<name>.json`` per scenario into a results folder, which the pytest tests read.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+VCAN_VM = HERE / "vcan-vm"
+SCENARIOS = HERE / "scenarios"
+
+# (what must exist, the Debian package that brings it)
+VM_NEEDS: tuple[tuple[str, str], ...] = (
+    ("qemu-system-x86_64", "qemu-system-x86"),
+    ("busybox", "busybox-static"),
+    ("candump", "can-utils"),
+    ("cangen", "can-utils"),
+    ("canplayer", "can-utils"),
+    ("/boot/vmlinuz-*", "linux-image-amd64"),
+    ("/lib/systemd/systemd", "systemd"),
+)
+NATIVE_NEEDS: tuple[tuple[str, str], ...] = (
+    ("candump", "can-utils"),
+    ("cangen", "can-utils"),
+    ("canplayer", "can-utils"),
+)
+
+
+class Unavailable(Exception):
+    """The tier cannot run here; the message is the one line that says why."""
+
+
+@dataclass(frozen=True)
+class Backend:
+    kind: str  # "native" | "vm" | "off"
+    reason: str  # why this backend (for "off": why the tier is skipped)
+
+
+def _present(what: str) -> bool:
+    if what.startswith("/"):
+        return bool(list(Path("/").glob(what.lstrip("/")))) if "*" in what else Path(what).exists()
+    return shutil.which(what) is not None
+
+
+def missing_packages(needs: tuple[tuple[str, str], ...] = VM_NEEDS) -> list[str]:
+    """The Debian packages of ``needs`` whose file is missing (each package once, in order)."""
+    out: list[str] = []
+    for what, pkg in needs:
+        if not _present(what) and pkg not in out:
+            out.append(pkg)
+    return out
+
+
+def ensure_packages(needs: tuple[tuple[str, str], ...] = VM_NEEDS) -> list[str]:
+    """apt-get the missing packages of ``needs`` (``apt-get update`` first); returns what was installed.
+
+    Raises Unavailable when something is missing and cannot be installed (not root, no apt-get, apt failed).
+    """
+    missing = missing_packages(needs)
+    if not missing:
+        return []
+    if shutil.which("apt-get") is None:
+        raise Unavailable(f"missing {' '.join(missing)} and there is no apt-get to install them")
+    if os.geteuid() != 0:
+        raise Unavailable(f"missing {' '.join(missing)}; run as root or `apt-get install {' '.join(missing)}`")
+    env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
+    for cmd in (
+        ["apt-get", "update", "-q"],
+        ["apt-get", "install", "-y", "-q", "--no-install-recommends", *missing],
+    ):
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=900, check=False)
+        if proc.returncode != 0:
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-1:] or ["?"]
+            raise Unavailable(f"`{' '.join(cmd[:2])}` failed ({proc.returncode}): {tail[0]}")
+    still = missing_packages(needs)
+    if still:
+        raise Unavailable(f"apt-get installed {' '.join(missing)} but {' '.join(still)} is still missing")
+    return missing
+
+
+def ensure_vm_packages() -> list[str]:
+    """The VM's packages: qemu-system-x86, linux-image-amd64, busybox-static, can-utils (and systemd)."""
+    return ensure_packages(VM_NEEDS)
+
+
+def native_vcan_problem() -> str | None:
+    """None when SocketCAN works on this kernel (AF_CAN socket and a vcan link can be created), else why not."""
+    af_can = getattr(socket, "AF_CAN", None)
+    if af_can is None:
+        return "this Python has no socket.AF_CAN"
+    try:
+        socket.socket(af_can, socket.SOCK_RAW, socket.CAN_RAW).close()
+    except OSError as exc:
+        return f"AF_CAN socket fails here ({exc.strerror}, errno {exc.errno})"
+    ip = shutil.which("ip")
+    if ip is None:
+        return "no `ip` command (iproute2)"
+    name = f"gcprobe{os.getpid() % 10000}"
+    proc = subprocess.run([ip, "link", "add", "dev", name, "type", "vcan"], capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        return f"`ip link add type vcan` fails here: {proc.stderr.strip() or proc.returncode}"
+    subprocess.run([ip, "link", "del", "dev", name], capture_output=True, check=False)
+    return None
+
+
+def select_backend(mode: str) -> Backend:
+    """Where ``mode`` ("socketcan" or "systemd") runs: native, vm, or off with the reason."""
+    forced = os.environ.get("GEARCAN_VM", "").strip().lower()
+    if forced == "off":
+        return Backend("off", "GEARCAN_VM=off")
+    native_problem = native_vcan_problem() if forced != "vm" else "GEARCAN_VM=vm"
+    if mode == "systemd":
+        if (
+            os.environ.get("GEARCAN_VM_SYSTEMD") == "native"
+            and native_problem is None
+            and Path("/run/systemd/system").is_dir()
+        ):
+            try:
+                ensure_packages(NATIVE_NEEDS)
+            except Unavailable as exc:
+                return Backend("off", str(exc))
+            return Backend("native", "GEARCAN_VM_SYSTEMD=native, systemd is PID 1 and vcan works")
+    elif native_problem is None:
+        try:
+            ensure_packages(NATIVE_NEEDS)
+        except Unavailable as exc:
+            return Backend("off", str(exc))
+        return Backend("native", "vcan works on this kernel")
+    if forced == "native":
+        return Backend("off", f"GEARCAN_VM=native but {native_problem}")
+    try:
+        ensure_vm_packages()
+    except Unavailable as exc:
+        return Backend("off", f"no native vcan ({native_problem}) and no VM: {exc}")
+    return Backend("vm", f"no native vcan ({native_problem}): qemu VM")
+
+
+@dataclass
+class RunInfo:
+    backend: Backend
+    results_dir: Path
+    wall_s: float
+    returncode: int
+    console_log: Path
+
+
+def run_scenarios(
+    mode: str,
+    backend: Backend,
+    results_dir: Path,
+    only: list[str] | None = None,
+    timeout_s: float = 540.0,
+    python: str | None = None,
+) -> RunInfo:
+    """Run ``scenarios/<mode>.sh`` once (natively or in the VM) writing ``<name>.json`` files into results_dir."""
+    results_dir.mkdir(parents=True, exist_ok=True)
+    script = SCENARIOS / f"{mode}.sh"
+    args = [str(results_dir), python or sys.executable, str(REPO), *(only or [])]
+    console = results_dir / "console.log"
+    if backend.kind == "vm":
+        cmd = [str(VCAN_VM), "--results", str(results_dir), "--timeout", str(int(timeout_s))]
+        if mode == "systemd":
+            cmd.append("--systemd")
+        cmd += [str(script), *args]
+    elif backend.kind == "native":
+        cmd = ["timeout", str(int(timeout_s)), "sh", str(script), *args]
+    else:
+        raise Unavailable(backend.reason)
+    env = dict(os.environ, GEARCAN_VM_BACKEND=backend.kind)
+    t0 = time.monotonic()
+    with console.open("w") as out:
+        proc = subprocess.run(cmd, cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=env, check=False)
+    wall_s = time.monotonic() - t0
+    info = RunInfo(backend, results_dir, wall_s, proc.returncode, console)
+    meta = load_json(results_dir / "_meta.json") or {}
+    host = {
+        "mode": mode,
+        "backend": backend.kind,
+        "reason": backend.reason,
+        "wall_s": round(wall_s, 2),
+        "returncode": proc.returncode,
+        "overhead_s": round(wall_s - meta["elapsed_s"], 2) if "elapsed_s" in meta else None,
+    }
+    (results_dir / "_host.json").write_text(json.dumps(host, indent=2))
+    return info
+
+
+def load_json(path: Path) -> dict[str, Any] | None:
+    try:
+        return dict(json.loads(path.read_text()))
+    except (OSError, ValueError):
+        return None
+
+
+def load_results(results_dir: Path) -> dict[str, dict[str, Any]]:
+    """Every ``<name>.json`` of a run (``_meta`` and ``_host`` included)."""
+    out: dict[str, dict[str, Any]] = {}
+    for p in sorted(results_dir.glob("*.json")):
+        data = load_json(p)
+        if data is not None:
+            out[p.stem] = data
+    return out
+
+
+def console_tail(info: RunInfo, lines: int = 25) -> str:
+    try:
+        text = info.console_log.read_text(errors="replace").splitlines()
+    except OSError:
+        return ""
+    return "\n".join(text[-lines:])
