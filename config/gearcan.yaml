@@ -8,6 +8,17 @@ bus:
 dbc:
   - ../dbc/example_vehicle.dbc
 
+# Signals the DBC lacks can be defined here, without editing the DBC (bit position as in the DBC: byte * 8 + bit).
+# Example: a clutch switch in byte 1, bit 7 of frame 0x140 (as on a Subaru), then `signals.clutch.signal: ClutchSwitch`.
+# user_signals:
+#   - name: ClutchSwitch
+#     frame_id: 0x140
+#     byte: 1
+#     bit: 7
+#     length: 1
+#     message: EngineStatus2   # name for a frame that is not in the DBC
+#     cycle_time_ms: 10        # its cycle (input timeout = 3 x cycle)
+
 vehicle: vehicles/opel-astra-1.7cdti.yaml
 
 signals:
@@ -49,7 +60,7 @@ signals:
     signal: TransmissionStatus.ActualGear   # locations from its VAL_ table (N, 1..8, R)
 
 estimator:
-  method: paper
+  method: bayes          # paper | ratio | bayes (gearcan bench compares them)
   tuning: {}
 
 output:
@@ -62,3 +73,8 @@ output:
 logging:
   level: info
   stats_interval_s: 60
+
+runtime:
+  queue_size: 4096
+  reconnect_min_s: 0.1      # bus re-open backoff after the interface disappeared
+  reconnect_max_s: 5.0

@@ -7,7 +7,9 @@ engine:
 vehicle:
   mass_kg: 1300             # Astra G hatchback kerb weight ~1200 kg plus driver (estimate)
   wheel_inertia_kgm2: 3.2   # four wheels+brakes at ~0.8 kg m^2 (research notes §1.4: 0.4-1.2 per wheel)
-  tire_radius_m: 0.300      # 195/65 R15 dynamic rolling radius, about 0.97 x static (research notes §1.4)
+  # Radius that converts the ABS's km/h back to wheel speed (omega_w = v / r): a 205/55 R16 rolls at about
+  # 0.97 x its 0.316 m static radius (research notes §1.4). Calibrate it from a log with `gearcan calibrate`.
+  tire_radius_m: 0.305
   b_w_Nms_rad: 1.0          # estimate: linearised rolling/aero loss at the wheel
 gearbox:
   # Opel F13/F17 five-speed transaxle ratio set (3.727/2.136/1.414/1.121/0.892, R 3.545) with the Diesel's

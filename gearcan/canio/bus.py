@@ -11,7 +11,16 @@ from typing import Any
 import can
 
 from gearcan.config.service import BusConfig
-from gearcan.errors import BusError
+from gearcan.errors import BusError, ConfigError
+
+
+def check_bus_config(cfg: BusConfig, source: str | None = None) -> None:
+    """ConfigError ``bus.interface: ...`` when python-can has no such interface (before anything starts)."""
+    import can.interfaces
+
+    names = sorted(can.interfaces.VALID_INTERFACES)
+    if cfg.interface not in names:
+        raise ConfigError("bus.interface", f"{cfg.interface!r} is not one of {', '.join(names)}", source)
 
 
 def open_bus(cfg: BusConfig, can_filters: list[dict[str, Any]] | None = None) -> can.BusABC:

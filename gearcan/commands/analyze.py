@@ -16,13 +16,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--method", metavar="M", help="estimator (default: the config's)")
     parser.add_argument("--vehicle", metavar="YAML", help="vehicle file (default: the config's)")
     parser.add_argument(
-        "--truth", metavar="CSV", help="ground truth (t_s,location,lever) of a `gearcan sim --record` log: scored instead of the reference"
+        "--truth",
+        metavar="CSV",
+        help="ground truth (t_s,location,lever) of a `gearcan sim --record` log: scored instead of the reference",
     )
     parser.add_argument("--no-plot", action="store_true", help="skip plot.png")
     parser.add_argument("--min-kmh", type=float, default=5.0, help="speed floor of the agreement figure (5 km/h)")
-    parser.add_argument(
-        "--profile", action="store_true", help="print the time of each phase and the real-time factors"
-    )
+    parser.add_argument("--profile", action="store_true", help="print the time of each phase and the real-time factors")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
 

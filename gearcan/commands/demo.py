@@ -8,6 +8,7 @@ import math
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import replace
 from pathlib import Path
 
@@ -92,7 +93,16 @@ def main(args: argparse.Namespace) -> int:
         return "-", None
 
     # the gateway, the ECUs and an independent reader of the output frame, all on one virtual channel
-    daemon = Daemon(gw, notifier=SdNotifier({}), flags=SignalFlags(), time_scale=args.speed)
+    # tick time of every frame sent, in order: the reader below pairs each frame it receives with its tick
+    sent_ticks: deque[tuple[float, bytes]] = deque()
+    t_first = msgs[0].timestamp if msgs else 0.0
+    player: Player | None = None
+
+    def on_sent(frame: can.Message, now: float) -> None:
+        if player is not None and player.t_start is not None:
+            sent_ticks.append((daemon.tick_t - player.t_start * args.speed + t_first, bytes(frame.data)))
+
+    daemon = Daemon(gw, notifier=SdNotifier({}), flags=SignalFlags(), time_scale=args.speed, on_frame_sent=on_sent)
     th = threading.Thread(target=daemon.run, name="gearcan-gateway", daemon=True)
     ecu = can.Bus(interface="virtual", channel=channel, ignore_config=True, preserve_timestamps=True)
     reader = can.Bus(
@@ -105,7 +115,7 @@ def main(args: argparse.Namespace) -> int:
     th.start()
     if not daemon.ready.wait(10):
         raise GearcanError("the gateway did not start")
-    player = Player(ecu, msgs, time_scale=args.speed)
+    player = Player(ecu, msgs, time_scale=args.speed, wall_timestamps=True)
     print(
         f"gearcan demo: {', '.join(n for n, *_ in segments)} ({t_end:.1f} s simulated, speed x{args.speed:g}); "
         f"output 0x{out_id:X} every {gw.encoder.spec.period_s * 1000:.0f} ms, estimator {gw.pipeline.estimator.name}"
@@ -115,15 +125,18 @@ def main(args: argparse.Namespace) -> int:
     player.start()
     next_line = 0.0
     try:
-        while player.is_alive() or reader_pending(reader):
+        while True:
             msg = reader.recv(0.05)
             if msg is None:
                 if not player.is_alive():
                     break
                 continue
-            if player.t_start is None:
+            data = bytes(msg.data)
+            while sent_ticks and sent_ticks[0][1] != data:  # frames sent before the player started
+                sent_ticks.popleft()
+            if not sent_ticks:
                 continue
-            t_sim = (time.monotonic() - player.t_start) * args.speed + (msgs[0].timestamp if msgs else 0.0)
+            t_sim = sent_ticks.popleft()[0]
             sig = out_msg.decode(bytes(msg.data), decode_choices=False)
             received.append((t_sim, {k: int(v) for k, v in sig.items()}))
             if not args.quiet and t_sim >= next_line:
@@ -165,7 +178,8 @@ def main(args: argparse.Namespace) -> int:
             all_delays.extend([d] if ok else [])
             missed += not ok
             print(
-                f"{n:<16} {location_name(e.location):>4} {e.t_enter_s:9.2f}s {f'{d * 1000:.0f} ms' if ok else 'missed':>9}"
+                f"{n:<16} {location_name(e.location):>4} {e.t_enter_s:9.2f}s "
+                f"{f'{d * 1000:.0f} ms' if ok else 'missed':>9}"
             )
     if all_delays:
         a = np.array(all_delays) * 1000
@@ -178,7 +192,3 @@ def main(args: argparse.Namespace) -> int:
         print(f"\nno engagement identified ({missed} missed); {len(received)} output frames")
     sys.stdout.flush()
     return 0
-
-
-def reader_pending(bus) -> bool:
-    return False

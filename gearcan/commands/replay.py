@@ -1,4 +1,4 @@
-"""`gearcan replay`: play a recording onto a CAN bus with its original timing (canplayer-like, python-can bus options)."""
+"""`gearcan replay`: play a recording onto a CAN bus at its recorded times (like canplayer, python-can options)."""
 
 from __future__ import annotations
 

@@ -23,6 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gap", type=float, default=1.0, metavar="S", help="silence between maneuvers [s]")
     parser.add_argument("--record", metavar="LOG", help="write the ECU frames (format from the suffix) + LOG.truth.csv")
     parser.add_argument("--dry-run", action="store_true", help="simulate (and --record) only, open no bus")
+    parser.add_argument(
+        "--with-daemon",
+        action="store_true",
+        help="also run the gateway (the config's) in this process on the same bus: a bench without vcan",
+    )
     parser.add_argument("--json", metavar="FILE", help="write the final metrics as JSON")
     parser.add_argument("--quiet", action="store_true", help="no live lines")
     add_bus_arguments(parser, group_title="bus arguments (as can.player)")
@@ -50,7 +55,9 @@ def main(args: argparse.Namespace) -> int:
     if args.record:
         msgs, offsets = concatenate(runs, args.gap)
         truth = write_recording(runs, offsets, Path(args.record), msgs)
-        print(f"recorded {len(msgs)} frames of {len(runs)} maneuver(s) to {args.record} (truth: {truth})", file=sys.stderr)
+        print(
+            f"recorded {len(msgs)} frames of {len(runs)} maneuver(s) to {args.record} (truth: {truth})", file=sys.stderr
+        )
     if args.dry_run:
         return 0
     if not args.config:
@@ -74,10 +81,26 @@ def main(args: argparse.Namespace) -> int:
         if not args.quiet:
             print(live_line(t_s, truth, s, h), flush=True)
 
-    with open_bus(args, cfg) as bus:
-        hil, summary = run_bench(
-            bus, runs, names, reader, speed=args.speed, gap_s=args.gap, period_s=encoder.spec.period_s, on_live=live
+    interface = getattr(args, "interface", None) or cfg.bus.interface
+    if interface == "virtual" and not args.with_daemon:
+        print(
+            "note: python-can's virtual bus connects only the threads of one process: a daemon in another process "
+            "needs a real bus (socketcan vcan0, ...), or add --with-daemon",
+            file=sys.stderr,
         )
+    daemon = None
+    if args.with_daemon:
+        daemon = _start_daemon(args, cfg)
+    try:
+        with open_bus(args, cfg) as bus:
+            hil, summary = run_bench(
+                bus, runs, names, reader, speed=args.speed, gap_s=args.gap, period_s=encoder.spec.period_s,
+                on_live=live,
+            )  # fmt: skip
+    finally:
+        if daemon is not None:
+            daemon.flags.stop.set()
+            daemon.stopped.wait(5)
     print(results_table(hil))
     w = summary["within_250ms"]
     d = summary["delay_ms"]
@@ -93,6 +116,28 @@ def main(args: argparse.Namespace) -> int:
         per = {h.name: _per(h) for h in hil}
         Path(args.json).write_text(json.dumps({"summary": summary, "maneuvers": per}, indent=2) + "\n")
     return 0 if summary["outputs"] else 1
+
+
+def _start_daemon(args: argparse.Namespace, cfg):
+    """The gateway's daemon in a thread of this process, on the bench's bus, at the bench's speed."""
+    import threading
+
+    from gearcan.service.build import build_gateway
+    from gearcan.service.daemon import Daemon
+    from gearcan.tools.busopts import open_bus
+
+    gw = build_gateway(cfg)
+
+    def factory():
+        return open_bus(args, cfg)
+
+    daemon = Daemon(gw, bus_factory=factory, time_scale=args.speed)
+    threading.Thread(target=daemon.run, name="gearcan-daemon", daemon=True).start()
+    if not daemon.ready.wait(10):
+        from gearcan.errors import GearcanError
+
+        raise GearcanError("the in-process daemon did not start")
+    return daemon
 
 
 def _per(h) -> dict:

@@ -233,7 +233,7 @@ class InputConfig:
     timeout_ms: float | None = None
     """None: ``timeout_factor`` x the message's GenMsgCycleTime."""
     required: bool | None = False
-    """Timed out -> status input timeout; optional inputs timed out -> degraded. None (torque): as the estimator needs."""
+    """Timed out -> status input timeout; optional ones timed out -> degraded. None (torque): as the estimator needs."""
     invalid_raw: tuple[int, ...] = ()
     """Raw values the ECU sends for 'signal not available' (dropped and counted as flagged invalid)."""
     valid: SignalRef | None = None
@@ -283,6 +283,8 @@ class RuntimeConfig:
     reconnect_max_s: float = 5.0
     status_interval_s: float = 1.0
     """STATUS= update period for systemd."""
+    use_frame_timestamps: bool = True
+    """Receive time from the frame's (kernel) timestamp when plausible, else from the listener callback."""
     realtime_priority: int = 0
     """1..99: run the loop and reader threads SCHED_FIFO at this priority (0: normal scheduling). Needs
     CAP_SYS_NICE or, better, systemd's CPUSchedulingPolicy=fifo in the unit."""
@@ -337,10 +339,8 @@ def _parse_bus(node: _Node) -> BusConfig:
             if reserved in extra_node.data:
                 raise extra_node.error(reserved, "is set by gearcan; use bus.interface/bus.channel")
         extra = tuple(sorted(extra_node.data.items()))
-    import can.interfaces
-
     cfg = BusConfig(
-        interface=node.str("interface", choices=tuple(sorted(can.interfaces.VALID_INTERFACES))),
+        interface=node.str("interface"),  # checked against python-can's interfaces by gearcan.canio.bus
         channel=channel,
         bitrate=node.int("bitrate", None, lo=1000, hi=20_000_000),
         fd=node.bool("fd", False),
@@ -566,6 +566,7 @@ def parse_service_config(data: Any, source: Path) -> ServiceConfig:
             reconnect_min_s=rt_node.float("reconnect_min_s", 0.1, lo=0.001, hi=60.0),
             reconnect_max_s=rt_node.float("reconnect_max_s", 5.0, lo=0.001, hi=600.0),
             status_interval_s=rt_node.float("status_interval_s", 1.0, lo=0.05, hi=60.0),
+            use_frame_timestamps=rt_node.bool("use_frame_timestamps", True),
             realtime_priority=rt_node.int("realtime_priority", 0, lo=0, hi=99),
             switch_interval_s=rt_node.float("switch_interval_s", 0.001, lo=0.0001, hi=0.1),
         )

@@ -2,20 +2,33 @@
 
 Hidden state q in {N, gears 1..n, R}. At each sample the posterior P(q | data so far) is updated (forward filter):
 
-    prior_j  = sum_i P(q_{k-1} = i) T_ij                        (discrete-event model D_m, see ``transition``)
+    prior_j  = sum_i P(q_{k-1} = i) T_ij                        (the discrete-event model D_m, see ``_forward``)
     P(q_k=j) ∝ prior_j * exp(l_j[k])                             (emission log-likelihoods below)
 
-Emission of gear i, from two independent channels of evidence, each with a robust (Huber) loss rho so that one
-large transient (shuffle, backlash clunk, tire slip under braking) lowers a hypothesis without excluding it:
+Emission of gear i, from two channels of evidence, each with a robust (Huber) loss rho so that one large transient
+(shuffle, backlash clunk, tire slip under braking) lowers a hypothesis without excluding it:
 
-    l_i = -rho(rr_i / sigma_r) - rho(e_i / sigma_e),      e_i = ln((omega_w / omega_e) / tau_i)
+    l_i = -rho(min(rr_i / sigma_r, cap)) - rho(e_i / sigma_e),      e_i = ln((omega_w / omega_e) / tau_i)
 
 with rr_i = ||r~_i|| / max(omega_e, omega_ref) the relative residual of the paper's generator for gear i
 (``residuals``) and e_i the log speed-ratio error. A known direction (psi ``reverse``) gives R or the forward gears
-likelihood 0. Location N (clutch open or slipping, neutral) has no model of its own, as in the paper: its likelihood is that
-of a "background" residual and ratio error, l_N = -rho(c_r) - rho(c_e), i.e. N is preferred when every gear's
-evidence is worse than about (c_r, c_e) sigmas. When the clutch pedal switch reads pressed, ``clutch_llr`` is added
-to l_N; released says nothing (the lever may be in neutral).
+likelihood 0. Location N (clutch open or slipping, neutral) gets
+
+    l_N = -rho(min(rr_N / sigma_N, c_r)) - rho(c_e)
+
+a "background" level (N is preferred when every gear's evidence is worse than about c_r, c_e sigmas), improved when
+the crank turns freely: rr_N is the relative residual of a neutral-model generator (``residuals.NeutralResidual``,
+eq. (5) with the clutch open), which the paper could not use as a signature because slipping breaks it, but which
+is good evidence for N when it fits (an engine spinning down in neutral while its ratio sweeps past a gear's).
+The cap on a gear's residual term (``residual_cap_sigmas``) leaves a slipping clutch (every residual large) to the
+ratio, so the gear being engaged is often identified during the slip, as in the paper's Fig. 8.
+
+The clutch pedal switch (when mapped) is an input of the discrete dynamics, not a verdict: a pedal switch closes
+near the top of the travel, so it closes about 50 ms before the clutch slips and opens about 100 ms after it has
+locked again (measured on the validation plant). A *fresh* press (less than ``clutch_window_s`` old) makes leaving
+the gear likely (``p_leave_pressed``) and adds ``clutch_llr`` to l_N; while the switch stays pressed, the gear that
+was output when it closed is ``reengage_pressed_factor`` less likely a priori (a press opens the clutch, and a
+shift changes the gear); a released switch says nothing (the lever may be in neutral).
 
 Output (decision with hysteresis): keep the current gear while its posterior is >= ``p_off``; switch to the MAP
 location when its posterior is >= ``p_on``; else N. ``confidence`` is the posterior mass of the output location.
@@ -30,11 +43,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from .gate import GateLimits, SampleGate, gate_batch
 from .psi import allowed_by_direction, allowed_row
-from .residuals import ResidualBank
-from .types import N, BatchEstimate, Estimate, FloatArray, Inputs, Validity
+from .residuals import NeutralResidual, ResidualBank
+from .types import BatchEstimate, Estimate, FloatArray, Inputs, N, Validity
 from .vehicle import Vehicle
 
 
@@ -42,28 +56,46 @@ from .vehicle import Vehicle
 class BayesTuning:
     """Tuning of the HMM estimator (defaults chosen with ``gearcan bench --suite full``, see README)."""
 
-    poles_rad_s: tuple[float, ...] = (-12.0, -16.0, -20.0, -24.0)
-    sigma_residual: float = 0.05
+    poles_rad_s: tuple[float, ...] = (-18.0, -24.0, -30.0, -36.0)
+    sigma_residual: float = 0.08
     """Scale of the engaged gear's relative residual ||r~_i|| / max(omega_e, omega_ref)."""
     omega_ref_rad_s: float = 80.0
-    sigma_ratio_log: float = 0.015
+    sigma_ratio_log: float = 0.25
     """Scale of the engaged gear's log-ratio error (tire slip, quantisation, shuffle)."""
     huber_k: float = 2.0
     """Knee of the robust loss, in sigmas: quadratic below, linear above."""
-    n_residual_sigmas: float = 2.5
-    n_ratio_sigmas: float = 2.5
+    n_residual_sigmas: float = 4.0
+    n_ratio_sigmas: float = 0.5
     """Location N's background evidence level c_r, c_e (in sigmas)."""
+    sigma_neutral: float = 0.005
+    """Scale of the neutral-model relative residual when the clutch is open; 0 disables the neutral model."""
+    neutral_poles_rad_s: tuple[float, ...] = (-15.0, -20.0)
+    residual_cap_sigmas: float = 4.0
+    """When > 0, a gear's residual term saturates at this many sigmas: a slipping clutch (large residual for every
+    gear, and for the neutral model) then leaves the decision to the ratio, which identifies the gear early."""
     use_residual: bool = True
     use_ratio: bool = True
-    p_leave: float = 0.01
+    p_leave: float = 0.03
     """Per-sample probability that a gear is left for N (clutch pressed)."""
-    p_engage: float = 0.01
+    p_engage: float = 0.003
     """Per-sample probability that N is left for some gear (split equally)."""
     p_switch: float = 1e-4
     """Per-sample probability of a direct gear -> gear change (shift faster than a sample)."""
-    p_on: float = 0.9
+    p_on: float = 0.99
     p_off: float = 0.5
-    clutch_llr: float = 4.0
+    p_engage_pressed: float = 3e-5
+    """Per-sample probability that N is left for some gear while the switch reads pressed (negative: p_engage).
+    A gear can lock before the switch opens, but the ratio also sweeps past other gears while the driver matches
+    the revs of a downshift: a small value asks for persistent evidence."""
+    confirm_pressed_s: float = 0.2
+    """While the switch reads pressed, a new gear is output only after its posterior has stayed >= p_on this long."""
+    p_leave_pressed: float = 0.8
+    """Per-sample probability that a gear is left while the clutch switch reads pressed."""
+    clutch_llr: float = 10.0
+    clutch_window_s: float = 0.5
+    reengage_pressed_factor: float = 1e-4
+    """While the switch stays pressed, the gear that was output when it closed is this much less likely a priori
+    (a press opens the clutch, and a shift changes the gear)."""
     warmup_s: float = 0.060
     limits: GateLimits = GateLimits()
 
@@ -97,40 +129,57 @@ class BayesEstimator:
         self.gears = vehicle.locations
         G = len(self.gears)
         self.bank = ResidualBank(vehicle, self.period_s, tuple(t.poles_rad_s))
+        p1, p2 = t.neutral_poles_rad_s
+        self.neutral = NeutralResidual(vehicle, self.period_s, (p1, p2)) if t.sigma_neutral > 0 else None
         self._log_tau = np.log(np.abs([g.tau for g in vehicle.gears]))
         self._signs = np.sign([g.tau for g in vehicle.gears])
         self._log_tau_l = self._log_tau.tolist()
         self._signs_l = self._signs.tolist()
         self.warmup_samples = int(math.ceil(t.warmup_s / self.period_s - 1e-9))
+        self._clutch_window = int(round(t.clutch_window_s / self.period_s))
+        self._confirm_pressed = int(round(t.confirm_pressed_s / self.period_s))
         self.gate = SampleGate(t.limits, require_torque=False)
         k = t.huber_k
-        ln = 0.0
-        if t.use_residual:
-            ln -= float(huber(np.array(t.n_residual_sigmas), k))
-        if t.use_ratio:
-            ln -= float(huber(np.array(t.n_ratio_sigmas), k))
-        self._l_N = ln
+        self._l_N_ratio = -float(huber(np.array(t.n_ratio_sigmas), k)) if t.use_ratio else 0.0
+        self._l_N_res = -float(huber(np.array(t.n_residual_sigmas), k)) if t.use_residual else 0.0
+        self._l_N = self._l_N_ratio + self._l_N_res
+        self._res_cap = t.residual_cap_sigmas if t.residual_cap_sigmas > 0 else math.inf
         stay = 1.0 - t.p_leave - t.p_switch * (G - 1)
         if stay <= 0:
             raise ValueError("p_leave + p_switch * (n_gears - 1) must be < 1")
         self._stay = stay
+        self._stay_pressed = 1.0 - t.p_leave_pressed - t.p_switch * (G - 1)
+        if self._stay_pressed <= 0:
+            raise ValueError("p_leave_pressed + p_switch * (n_gears - 1) must be < 1")
         self._n_stay = 1.0 - t.p_engage
         self._engage_each = t.p_engage / G
+        p_eng_pr = t.p_engage if t.p_engage_pressed < 0 else t.p_engage_pressed
+        self._n_stay_pressed = 1.0 - p_eng_pr
+        self._engage_each_pressed = p_eng_pr / G
         self._nan_norms = (math.nan,) * G
         self.reset()
 
     # ------------------------------------------------------------------ emissions
     def loglik(
-        self, norms: FloatArray, omega_e: FloatArray, omega_w: FloatArray, clutch: FloatArray, reverse: FloatArray
+        self,
+        norms: FloatArray,
+        omega_e: FloatArray,
+        omega_w: FloatArray,
+        fresh_press: npt.NDArray[np.bool_],
+        reverse: FloatArray,
+        neutral: FloatArray | None = None,
     ) -> FloatArray:
         """(n, 1 + G) emission log-likelihoods, column 0 = N, then the gears in ``self.gears`` order."""
         t = self.tuning
         n = norms.shape[0]
         out = np.empty((n, 1 + len(self.gears)))
         out[:, 0] = self._l_N
+        if neutral is not None and t.use_residual:
+            x = np.minimum(neutral / t.sigma_neutral, t.n_residual_sigmas)
+            out[:, 0] = self._l_N_ratio - huber(x, t.huber_k)
         lg = np.zeros((n, len(self.gears)))
         if t.use_residual:
-            lg -= huber(norms / t.sigma_residual, t.huber_k)
+            lg -= huber(np.minimum(norms / t.sigma_residual, self._res_cap), t.huber_k)
         if t.use_ratio:
             with np.errstate(divide="ignore", invalid="ignore"):
                 lr = np.log(np.abs(omega_w) / omega_e)
@@ -142,20 +191,30 @@ class BayesEstimator:
         lg = np.where(allowed_by_direction(self.gears, reverse), lg, _EXCLUDED)
         out[:, 1:] = lg
         with np.errstate(invalid="ignore"):
-            c = np.where(clutch > 0.5, t.clutch_llr, 0.0)
+            c = np.where(fresh_press, t.clutch_llr, 0.0)
         out[:, 0] += c
         return out
 
     def loglik_scalar(
-        self, norms: list[float], omega_e: float, omega_w: float, clutch: float, reverse: float
+        self,
+        norms: list[float],
+        omega_e: float,
+        omega_w: float,
+        fresh_press: bool,
+        reverse: float,
+        neutral: float = math.nan,
     ) -> list[float]:
         """One row of ``loglik`` in plain Python floats (the streaming hot path; same arithmetic)."""
         t = self.tuning
         k = t.huber_k
         hk = 0.5 * k * k
         sr, se = t.sigma_residual, t.sigma_ratio_log
+        cap = self._res_cap
         lN = self._l_N
-        if clutch > 0.5:  # NaN compares False
+        if neutral == neutral and t.use_residual:
+            a = min(neutral / t.sigma_neutral, t.n_residual_sigmas)
+            lN = self._l_N_ratio - (0.5 * a * a if a <= k else k * a - hk)
+        if fresh_press:
             lN += t.clutch_llr
         out = [lN]
         lr = math.nan
@@ -166,7 +225,7 @@ class BayesEstimator:
         for j, x in enumerate(norms):
             lg = 0.0
             if t.use_residual:
-                a = abs(x / sr)
+                a = min(abs(x / sr), cap)
                 lg -= 0.5 * a * a if a <= k else k * a - hk
             if t.use_ratio:
                 if lr == lr and not (signed and omega_w * self._signs_l[j] < 0):
@@ -190,19 +249,41 @@ class BayesEstimator:
         self._p = [1.0] + [0.0] * G  # start in N
         self._out = 0  # index into (N, gears...)
         self._warm = 0
+        self._pressed_run = 0
+        self._held = 0
+        self._was_pressed = False
+        self._best = 0
+        self._best_run = 0
 
-    def _forward(self, lik: list[float] | None) -> tuple[int, float]:
+    def _forward(self, lik: list[float] | None, fresh: bool = False, pressed: bool = False) -> tuple[int, float]:
         """One forward-filter step from the row of likelihoods exp(l - max l) (None: no evidence, e.g. low speed);
-        returns (output index, confidence)."""
+        ``fresh``: the clutch switch closed less than clutch_window_s ago; ``pressed``: it reads pressed.
+        Returns (output index, confidence)."""
         t = self.tuning
         p = self._p
+        if pressed and not self._was_pressed:
+            self._held = self._out  # the gear being left; re-entering it while pressed is unlikely
+        elif not pressed:
+            self._held = 0
+        self._was_pressed = pressed
         pN = p[0]
         sg = 1.0 - pN
         sw = t.p_switch
-        base = pN * self._engage_each
-        c = self._stay - sw
-        post = [pN * self._n_stay + sg * t.p_leave]
-        post += [pj * c + sg * sw + base for pj in p[1:]]
+        if pressed:
+            base = pN * self._engage_each_pressed
+            n_stay = self._n_stay_pressed
+        else:
+            base = pN * self._engage_each
+            n_stay = self._n_stay
+        if fresh:
+            leave, stay = t.p_leave_pressed, self._stay_pressed
+        else:
+            leave, stay = t.p_leave, self._stay
+        post = [pN * n_stay + sg * leave]
+        post += [pj * stay + (sg - pj) * sw + base for pj in p[1:]]
+        h = self._held
+        if h:
+            post[h] *= t.reengage_pressed_factor
         if lik is not None:
             post = [pr * x for pr, x in zip(post, lik, strict=True)]
         s = sum(post)
@@ -212,10 +293,14 @@ class BayesEstimator:
         inv = 1.0 / s
         p = [x * inv for x in post]
         self._p = p
+        best = p.index(max(p))
+        self._best_run = self._best_run + 1 if best == self._best and p[best] >= t.p_on else 0
+        self._best = best
         out = self._out
         if out == 0 or p[out] < t.p_off:
-            best = p.index(max(p))
             out = best if p[best] >= t.p_on else 0
+            if out and pressed and self._best_run < self._confirm_pressed:
+                out = 0  # while the clutch switch is pressed a new gear must persist (rev-matching sweeps past gears)
             self._out = out
         return out, p[out]
 
@@ -236,25 +321,32 @@ class BayesEstimator:
             if restart:
                 self._restart_filter()
                 self.bank.restart(omega_e_rad_s, omega_w_rad_s)
+                if self.neutral is not None:
+                    self.neutral.restart(omega_e_rad_s)
+            self._pressed_run = self._pressed_run + 1 if clutch_pressed > 0.5 else 0  # NaN compares False
+            fresh = 0 < self._pressed_run <= self._clutch_window
             te = T_e_Nm if math.isfinite(T_e_Nm) else 0.0
+            scale = max(omega_e_rad_s, self.tuning.omega_ref_rad_s)
             norms = self.bank.step(te, omega_e_rad_s, omega_w_rad_s)
-            norms /= max(omega_e_rad_s, self.tuning.omega_ref_rad_s)
+            norms /= scale
+            rn = self.neutral.step(te, omega_e_rad_s) / scale if self.neutral is not None else math.nan
             norms_t = tuple(norms.tolist())
             if self._warm < self.warmup_samples:
                 self._warm += 1
                 return Estimate(t_s, N, Validity.INITIALISING, 0, norms_t, 0.0)
-            ll = self.loglik_scalar(list(norms_t), omega_e_rad_s, omega_w_rad_s, clutch_pressed, reverse)
+            ll = self.loglik_scalar(list(norms_t), omega_e_rad_s, omega_w_rad_s, fresh, reverse, rn)
             low = self.gate.low_speed(omega_e_rad_s, omega_w_rad_s)
+            pressed = self._pressed_run > 0
             if low:
-                out, conf = self._forward(None)
+                out, conf = self._forward(None, fresh, pressed)
             else:
                 m = max(ll)
-                out, conf = self._forward([math.exp(x - m) for x in ll])
+                out, conf = self._forward([math.exp(x - m) for x in ll], fresh, pressed)
             mask = self._mask()
             if low:
                 return Estimate(t_s, N, Validity.LOW_SPEED, mask, norms_t, self._p[0])
             return Estimate(t_s, self._loc(out), Validity.OK, mask, norms_t, conf)
-        except Exception:  # noqa: BLE001 - step never raises
+        except Exception:
             self.reset()
             return Estimate(t_s, N, Validity.INVALID_INPUT, 0, self._nan_norms, 0.0)
 
@@ -275,6 +367,7 @@ class BayesEstimator:
         g = gate_batch(self.tuning.limits, False, t, we, ww, Te)
         validity = g.validity.copy()
         norms = np.full((n, G), np.nan)
+        neutral = np.full(n, np.nan)
         location = np.zeros(n, dtype=np.int8)
         confidence = np.zeros(n)
         signatures = np.zeros(n, dtype=np.int64)
@@ -287,22 +380,40 @@ class BayesEstimator:
         for a, b in zip(bounds[:-1], bounds[1:], strict=True):
             seg = ia[a:b]
             te = np.where(np.isfinite(Te[seg]), Te[seg], 0.0)
+            scale = np.maximum(we[seg], self.tuning.omega_ref_rad_s)
             norms[seg] = self.bank.run_segment(te, we[seg], ww[seg])
-            norms[seg] /= np.maximum(we[seg], self.tuning.omega_ref_rad_s)[:, None]
+            norms[seg] /= scale[:, None]
+            if self.neutral is not None:
+                neutral[seg] = self.neutral.run_segment(te, we[seg]) / scale
             validity[seg[:W]] = Validity.INITIALISING
+            with np.errstate(invalid="ignore"):
+                pressed_seg = clutch[seg] > 0.5
+            kk = np.arange(seg.size)
+            run = kk - np.maximum.accumulate(np.where(pressed_seg, -1, kk))
+            fresh_seg = pressed_seg & (run <= self._clutch_window)
             rows = seg[W:]
+            fresh_rows = fresh_seg[W:]
             if rows.size == 0:
                 continue
-            ll = self.loglik(norms[rows], we[rows], ww[rows], clutch[rows], reverse[rows])
+            ll = self.loglik(
+                norms[rows],
+                we[rows],
+                ww[rows],
+                fresh_rows,
+                reverse[rows],
+                neutral[rows] if self.neutral else None,
+            )
             lik = np.exp(ll - ll.max(axis=1, keepdims=True)).tolist()
             low = g.low_speed[rows].tolist()
+            fresh_l = fresh_rows.tolist()
+            pressed_l = pressed_seg[W:].tolist()
             self._restart_filter()
             forward = self._forward
             outs: list[int] = []
             confs: list[float] = []
             posts: list[list[float]] = []
-            for lk, lo in zip(lik, low, strict=True):
-                out, conf = forward(None if lo else lk)
+            for lk, lo, fr, pr in zip(lik, low, fresh_l, pressed_l, strict=True):
+                out, conf = forward(None if lo else lk, fr, pr)
                 outs.append(out)
                 confs.append(conf)
                 posts.append(self._p)

@@ -39,7 +39,7 @@ class PaperTuning:
     eps_low: float = 0.10
     eps_high: float = 0.20
     omega_ref_rad_s: float = 80.0
-    t_delay_s: float = 0.036
+    t_delay_s: float = 0.024
     warmup_s: float = 0.120
     limits: GateLimits = GateLimits()
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from .types import R, FloatArray
+from .types import FloatArray, R
 
 BoolArray = npt.NDArray[np.bool_]
 

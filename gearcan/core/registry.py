@@ -20,7 +20,7 @@ METHODS: dict[str, tuple[type[Any], type[Any]]] = {
     "ratio": (RatioEstimator, RatioTuning),
     "bayes": (BayesEstimator, BayesTuning),
 }
-DEFAULT_METHOD = "paper"
+DEFAULT_METHOD = "bayes"
 
 
 def default_method() -> str:

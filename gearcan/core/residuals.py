@@ -149,3 +149,57 @@ class ResidualBank:
 
 _B_DELAY = np.array([0.0, 1.0])
 """Numerator of w[k] = lambda w[k-1] + x[k-1]: a one-sample delay."""
+
+
+class NeutralResidual:
+    """A residual generator for location N with the clutch open (eq. (5) with T_c = 0), streaming and batch.
+
+    State z = (omega_e, d) with d a constant unknown drag (friction, accessories):
+        j_e d(omega_e)/dt = T_e - b_e omega_e - d,   d(d)/dt = 0,   y = omega_e.
+    Its residual r_N = omega_e_hat - omega_e is small when the engine turns freely (neutral, clutch open) and large
+    when torque changes barely accelerate the crank (a gear is engaged: the vehicle's inertia is on the crank). The
+    paper could not use it during slipping (T_c unknown); the ``bayes`` method uses it only as extra evidence for N.
+    """
+
+    def __init__(self, vehicle: Vehicle, period_s: float, poles_rad_s: tuple[float, float] = (-15.0, -20.0)) -> None:
+        je, be = vehicle.j_e_kgm2, vehicle.b_e_Nms_rad
+        A = np.array([[-be / je, -1.0 / je], [0.0, 0.0]])
+        B = np.array([[1.0 / je], [0.0]])
+        C = np.array([[1.0, 0.0]])
+        Ad, Bd = discretise(A, B, period_s)
+        L = place_poles(Ad.T, C.T, np.exp(np.asarray(poles_rad_s) * period_s)).gain_matrix.T
+        self.F = Ad - L @ C
+        self.Gm = np.hstack([Bd, L])  # inputs v = (T_e, omega_e)
+        lam, V = np.linalg.eig(self.F)
+        self._lam = lam.real.copy()
+        Vinv = np.linalg.inv(V)
+        self._Vinv = Vinv.real.copy()
+        self._Vinv_G = (Vinv @ self.Gm).real.copy()
+        self._CV = V[0, :].real.copy()
+        self._z = np.zeros(2)
+
+    def restart(self, omega_e_rad_s: float) -> None:
+        self._z[0] = omega_e_rad_s
+        self._z[1] = 0.0
+
+    def step(self, T_e_Nm: float, omega_e_rad_s: float) -> float:
+        """|r_N| in rad/s, computed before the update."""
+        z = self._z
+        r = abs(z[0] - omega_e_rad_s)
+        self._z = self.F @ z + self.Gm @ np.array([T_e_Nm, omega_e_rad_s])
+        return float(r)
+
+    def run_segment(self, T_e_Nm: FloatArray, omega_e_rad_s: FloatArray) -> FloatArray:
+        """|r_N| over one contiguous segment that starts with a restart."""
+        n = T_e_Nm.shape[0]
+        if n == 0:
+            return np.empty(0)
+        v = np.stack([T_e_Nm, omega_e_rad_s])
+        x = self._Vinv_G @ v
+        w0 = self._Vinv @ np.array([omega_e_rad_s[0], 0.0])
+        zhat = np.zeros(n)
+        for m in range(2):
+            wm, _ = lfilter(_B_DELAY, [1.0, -self._lam[m]], x[m], zi=[w0[m]])
+            zhat += self._CV[m] * wm
+        out: FloatArray = np.abs(zhat - omega_e_rad_s)
+        return out

@@ -9,6 +9,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+from gearcan.canio.bus import check_bus_config
 from gearcan.canio.dbc import FrameTable, build_frame_table
 from gearcan.canio.decoder import Decoder
 from gearcan.canio.encoder import OutputEncoder
@@ -56,6 +57,7 @@ def build_gateway(cfg: ServiceConfig, vehicle: Vehicle | None = None) -> Gateway
     if vehicle is None:
         vehicle = load_vehicle_for(cfg)
     src = cfg.source.name
+    check_bus_config(cfg.bus, src)
     table = build_frame_table(cfg.dbc_files, cfg.user_signals, src)
     encoder = OutputEncoder(
         cfg.output.dbc,

@@ -49,6 +49,16 @@ CAN_ERR_BUSOFF = 0x40
 CAN_ERR_RESTARTED = 0x100
 SEND_FAIL_RECONNECT_S = 1.0
 NOTIFIER_TIMEOUT_S = 0.05
+_SHORT = {
+    "engine_speed": "eng",
+    "wheel_speed": "whl",
+    "engine_torque": "trq",
+    "clutch": "clu",
+    "brake": "brk",
+    "wheel_direction": "dir",
+    "reverse_light": "rev",
+    "reference_gear": "ref",
+}
 MAX_CATCHUP_TICKS = 25
 """A loop late by up to this many periods computes the missed ticks (regular sampling for the estimator); beyond
 that they are skipped (the estimator then restarts, as after any gap)."""
@@ -100,7 +110,12 @@ class Daemon:
         self.clock = clock
         self.pipeline = gateway.pipeline
         self.period_s = gateway.encoder.spec.period_s
-        self.listener = QueueListener(self.cfg.runtime.queue_size, clock=clock)
+        self.listener = QueueListener(
+            self.cfg.runtime.queue_size,
+            clock=clock,
+            use_frame_timestamps=self.cfg.runtime.use_frame_timestamps,
+            time_scale=time_scale,
+        )
         self.stats = DaemonStats()
         self.bus: can.BusABC | None = None
         self.notifier: can.Notifier | None = None
@@ -111,6 +126,7 @@ class Daemon:
         self._next_reconnect = 0.0
         self._send_fail_since: float | None = None
         self._handled_errors = 0
+        self._fatal_seen = 0
         self._last_bus_off = -math.inf
         self._last_rx_ok = -math.inf
         self._last_status = -math.inf
@@ -127,6 +143,7 @@ class Daemon:
         self.tick_rx: list[float] | None = None
         """With ``record_rx``: receive times of the frames fed in that tick."""
         self.loop_thread_id: int | None = None
+        self._wd_mark = (0, 0)
 
     # --- bus ----------------------------------------------------------------------------------------------------
     def _default_bus(self) -> can.BusABC:
@@ -271,6 +288,7 @@ class Daemon:
         period = self.period_s
         clock = self.clock
         stop = self.flags.stop
+        sleep = time.sleep
         pipeline = self.pipeline
         listener = self.listener
         self.loop_thread_id = threading.get_native_id()
@@ -281,8 +299,8 @@ class Daemon:
             k += 1
             t_tick = t0 + k * period
             delay = t_tick - clock()
-            if delay > 0 and stop.wait(delay / self.time_scale):
-                break
+            if delay > 0:
+                sleep(delay / self.time_scale)  # one clock_nanosleep; a signal or stop() is seen within a period
             if stop.is_set():
                 break
             behind = int((clock() - t_tick) / period)
@@ -346,6 +364,7 @@ class Daemon:
             self.sd.status(self.status_text(now))
         if self.sd.watchdog_due(now) and self.healthy(now):
             self.sd.watchdog(now)
+            self._wd_mark = (self.pipeline.stats.estimator_errors, self.pipeline.stats.estimates)
         if now - self._last_bad_log >= self.cfg.logging.bad_input_interval_s:
             self._log_bad_input(now)
         if now - self._last_stats >= self.cfg.logging.stats_interval_s:
@@ -359,7 +378,10 @@ class Daemon:
         last = self.pipeline.last
         if last is None or now - last.t_s > 3 * self.period_s + 0.1:
             return False
-        return not (self.pipeline.stats.estimator_errors and last.status == Status.FAULT and last.estimate is None)
+        ps = self.pipeline.stats
+        errors0, estimates0 = self._wd_mark
+        # the estimator failing on every step since the last ping (no estimate in between): unhealthy
+        return not (ps.estimator_errors > errors0 and ps.estimates == estimates0)
 
     # --- reporting ----------------------------------------------------------------------------------------------
     def _update_rates(self, now: float) -> None:
@@ -380,7 +402,7 @@ class Daemon:
             loc = location_of_code(last.gear)
             gear = location_name(loc) if loc is not None else "n/a"
             head = f"gear {gear} {last.status.name.lower()} {last.confidence_pct}%"
-        rates = " ".join(f"{k.split('_')[0][:1]}{k.split('_')[-1][:1]}={v:.0f}" for k, v in self.rates.items())
+        rates = " ".join(f"{_SHORT.get(k, k)}={v:.0f}" for k, v in self.rates.items())
         bad = sum(self.pipeline.decoder.bad_counts) - self.pipeline.decoder.bad_counts[BadInput.UNKNOWN_ID]
         return (
             f"{head}; in/s {rates or '-'}; drops {self.listener.dropped}; bad {bad}; "

@@ -1,9 +1,13 @@
 """The receive side: a python-can Listener that only time-stamps and enqueues, into a bounded queue.
 
-``on_message_received`` runs in the Notifier's thread: it appends ``(time.monotonic(), msg)`` or, when the queue
-holds ``maxsize`` frames, drops the frame and counts it. ``on_error`` records the exception (so the Notifier
-thread never dies silently: a handled error keeps it running) and sleeps briefly, because python-can retries
-``recv()`` at once and a removed interface would otherwise spin the thread.
+``on_message_received`` runs in the Notifier's thread: it appends ``(t_rx, msg)`` or, when the queue holds
+``maxsize`` frames, drops the frame and counts it. ``t_rx`` is the receive time in the ``time.monotonic()`` base:
+the frame's own (kernel, wall-clock) timestamp moved to that base, t_rx = now - (time.time() - msg.timestamp), when
+it lies within the last second, else the time of the callback. So a Python stall does not age the inputs on a bus
+whose driver time-stamps frames, and NTP steps cannot hurt (both clocks are read at the same instant).
+
+``on_error`` records the exception (so the Notifier thread never dies silently: a handled error keeps it running)
+and sleeps briefly, because python-can retries ``recv()`` at once and a removed interface would otherwise spin.
 """
 
 from __future__ import annotations
@@ -38,10 +42,20 @@ FATAL_ERRNOS = frozenset({errno.ENODEV, errno.ENXIO, errno.EBADF, errno.ENOTSOCK
 
 
 class QueueListener(can.Listener):
-    def __init__(self, maxsize: int = 4096, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        maxsize: int = 4096,
+        clock: Callable[[], float] = time.monotonic,
+        use_frame_timestamps: bool = True,
+        time_scale: float = 1.0,
+    ) -> None:
         self.queue: deque[tuple[float, can.Message]] = deque()
         self.maxsize = maxsize
         self.clock = clock
+        self.use_frame_timestamps = use_frame_timestamps
+        self.time_scale = time_scale
+        self.frame_stamped = 0
+        """Frames whose receive time came from their own timestamp."""
         self.received = 0
         self.dropped = 0
         self.errors = 0
@@ -55,7 +69,13 @@ class QueueListener(can.Listener):
         if len(self.queue) >= self.maxsize:
             self.dropped += 1
             return
-        self.queue.append((self.clock(), msg))
+        now = self.clock()
+        if self.use_frame_timestamps:
+            age = (time.time() - msg.timestamp) * self.time_scale
+            if 0.0 <= age < 1.0:
+                now -= age
+                self.frame_stamped += 1
+        self.queue.append((now, msg))
         self.received += 1
 
     def on_error(self, exc: Exception) -> None:

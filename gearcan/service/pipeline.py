@@ -60,8 +60,8 @@ class TickResult:
     confidence_pct: int
     estimate: Estimate | None
     timed_out: int
-    inputs: tuple[float, float, float, float]
-    """(omega_e, omega_w, T_e, clutch) passed to the estimator (NaN when not stepped)."""
+    inputs: tuple[float, float, float, float, float]
+    """(omega_e, omega_w, T_e, clutch, reverse) passed to the estimator (NaN when not stepped)."""
     frame: can.Message
 
 
@@ -167,7 +167,7 @@ class Pipeline:
         status: Status
         est: Estimate | None = None
         computed = False
-        inputs = (math.nan, math.nan, math.nan, math.nan)
+        inputs = (math.nan, math.nan, math.nan, math.nan, math.nan)
         stale_required = [i for i in self._required if mask >> i & 1]
         if stale_required:
             self._reset_pending = True
@@ -186,9 +186,10 @@ class Pipeline:
                 ww = self._signed(ww, mask)
             te = self.value[ENGINE_TORQUE] if not mask >> ENGINE_TORQUE & 1 else math.nan
             cl = self.value[CLUTCH] if not mask >> CLUTCH & 1 else math.nan
-            inputs = (we, ww, te, cl)
+            rev = self._reverse(mask)
+            inputs = (we, ww, te, cl, rev)
             try:
-                est = self.estimator.step(t_s, we, ww, te, cl)
+                est = self.estimator.step(t_s, we, ww, te, cl, rev)
                 computed = True
                 st.estimates += 1
             except Exception:  # the core promises not to raise; a bug must still not stop the output
@@ -221,7 +222,20 @@ class Pipeline:
             self.on_tick(res)
         return res
 
-    def _step_shadow(self, t_s: float, inputs: tuple[float, float, float, float]) -> None:
+    def _reverse(self, mask: int) -> float:
+        """The discrete output psi 'reverse' for the core: 1 moving backwards / reverse light on, 0 known forwards
+        (or reverse light off), NaN unknown or timed out."""
+        if self.specs[WHEEL_DIRECTION] is not None and not mask >> WHEEL_DIRECTION & 1:
+            d = self.value[WHEEL_DIRECTION]
+            if d < 0:
+                return 1.0
+            if d > 0:
+                return 0.0
+        if self.specs[REVERSE_LIGHT] is not None and not mask >> REVERSE_LIGHT & 1:
+            return 1.0 if self.value[REVERSE_LIGHT] > 0.5 else 0.0
+        return math.nan
+
+    def _step_shadow(self, t_s: float, inputs: tuple[float, float, float, float, float]) -> None:
         assert self._shadow is not None
         try:
             sh = self._shadow.step(t_s, *inputs)

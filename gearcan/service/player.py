@@ -1,11 +1,14 @@
 """Playing a list of frames onto a bus at their timestamps (real time or scaled), in a thread: the ECUs of
 ``gearcan demo``, ``gearcan perf`` and the gateway tests.
 
-Frame i is sent at wall time ``t_start + (msg.timestamp - t_first) / time_scale`` (``time.monotonic``).
+Frame i is sent at wall time ``t_start + (msg.timestamp - t_first) / time_scale`` (``time.monotonic``). With
+``wall_timestamps`` each frame is sent with the wall-clock time it was *due* as its timestamp (as a kernel would
+stamp it), so a late player thread does not delay the frame in the gateway's eyes.
 """
 
 from __future__ import annotations
 
+import copy
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -21,6 +24,7 @@ class Player(threading.Thread):
         time_scale: float = 1.0,
         t_start: float | None = None,
         on_sent: Callable[[int, can.Message, float], None] | None = None,
+        wall_timestamps: bool = False,
     ) -> None:
         super().__init__(name="gearcan-player", daemon=True)
         self.bus = bus
@@ -28,6 +32,7 @@ class Player(threading.Thread):
         self.time_scale = time_scale
         self.t_start = t_start
         self.on_sent = on_sent
+        self.wall_timestamps = wall_timestamps
         self.stop_event = threading.Event()
         self.sent = 0
         self.errors = 0
@@ -42,6 +47,7 @@ class Player(threading.Thread):
             return
         t_first = self.messages[0].timestamp
         t0 = self.t_start if self.t_start is not None else time.monotonic()
+        wall0 = time.time() - (time.monotonic() - t0)
         self.t_start = t0
         scale = self.time_scale
         for i, msg in enumerate(self.messages):
@@ -54,6 +60,9 @@ class Player(threading.Thread):
                 return
             now = time.monotonic()
             self.max_lag_s = max(self.max_lag_s, now - due)
+            if self.wall_timestamps:
+                msg = copy.copy(msg)
+                msg.timestamp = wall0 + (msg.timestamp - t_first) / scale
             with self.lock:
                 try:
                     self.bus.send(msg)

@@ -28,7 +28,7 @@ import numpy as np
 from gearcan.bench.metrics import score_run, summarize
 from gearcan.canio.encoder import Status
 from gearcan.core.estimator import Estimator
-from gearcan.core.types import N, Inputs, Validity, location_name
+from gearcan.core.types import Inputs, N, Validity, location_name
 from gearcan.core.vehicle import Vehicle
 
 from .logdecode import TickInputs
@@ -81,6 +81,7 @@ def run_batch(estimator: Estimator, ticks: TickInputs) -> Timeline:
             omega_w_rad_s=ticks.omega_w_rad_s[a:b],
             T_e_Nm=ticks.T_e_Nm[a:b],
             clutch_pressed=ticks.clutch[a:b],
+            reverse=ticks.reverse[a:b],
         )
         be = estimator.run(inp)
         loc[a:b] = be.location
@@ -174,7 +175,9 @@ def load_truth(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     )
 
 
-def truth_metrics(timeline: Timeline, ticks: TickInputs, truth: tuple[np.ndarray, np.ndarray, np.ndarray]) -> ReferenceMetrics:
+def truth_metrics(
+    timeline: Timeline, ticks: TickInputs, truth: tuple[np.ndarray, np.ndarray, np.ndarray]
+) -> ReferenceMetrics:
     """``gearcan bench``'s metrics against a ground-truth file (its times in the log's time base)."""
     t_tr, loc_tr, lever_tr = truth
     t_rel = t_tr - ticks.t0_s if t_tr.size and abs(t_tr[0] - ticks.t0_s) < abs(t_tr[0]) else t_tr

@@ -168,9 +168,7 @@ def usable_mask(
     return ok
 
 
-def steady_mask(
-    log_ratio: FloatArray, usable: BoolArray, period_s: float, settings: CalibrationSettings
-) -> BoolArray:
+def steady_mask(log_ratio: FloatArray, usable: BoolArray, period_s: float, settings: CalibrationSettings) -> BoolArray:
     """Samples whose centred window of ``window_s`` is all usable with a log-ratio range <= ``max_window_spread``."""
     n = log_ratio.shape[0]
     if n == 0:
@@ -232,7 +230,9 @@ def cluster_log_ratios(
         member = np.zeros_like(steady)
         member[steady_idx[sel]] = True
         segments = sum(1 for a, b in _runs(member) if (b - a) * period_s >= settings.window_s / 2)
-        cl = RatioCluster(tau=math.exp(med), spread_rel=float((q75 - q25) / 1.349), support_s=support, segments=segments)
+        cl = RatioCluster(
+            tau=math.exp(med), spread_rel=float((q75 - q25) / 1.349), support_s=support, segments=segments
+        )
         if support >= settings.min_support_s:
             label[steady_idx[sel]] = len(accepted)
             accepted.append(cl)
@@ -548,6 +548,8 @@ def calibrate(
             )  # fmt: skip
             if used and r2 >= st.min_fit_r2 and kf > 0 and bf >= 0:
                 k, b, kb_status = kf, bf, "fitted"
+            elif used and r2 >= st.min_fit_r2:
+                note = f"k, b: least squares gives k={kf:.3g}, b={bf:.3g} (not physical), kept defaults"
             else:
                 note = f"k, b: least squares does not explain the transients (R^2 {r2:.2f}), kept defaults"
         gears.append(

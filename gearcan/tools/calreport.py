@@ -50,6 +50,11 @@ def result_to_vehicle(result: CalibrationResult, prior: Vehicle, name: str | Non
 
     Raises GearcanError when a gear's ratio is unknown and the prior has none to keep (the file would be a guess).
     """
+    if not result.gears:
+        raise GearcanError(
+            "cannot write a vehicle file: no steady driving in any gear (clutch released, engine above 700 rpm, "
+            "wheels above 4.5 rad/s)"
+        )
     missing = [g.location for g in result.gears if g.tau is None]
     if missing:
         raise GearcanError(

@@ -68,7 +68,9 @@ class Progress:
         self._last = now
         width = 30
         k = int(round(width * min(max(fraction, 0.0), 1.0)))
-        self.stream.write(f"\r{self.label} [{'#' * k}{'.' * (width - k)}] {fraction * 100:5.1f} % {now - self._t0:5.1f} s")
+        self.stream.write(
+            f"\r{self.label} [{'#' * k}{'.' * (width - k)}] {fraction * 100:5.1f} % {now - self._t0:5.1f} s"
+        )
         self.stream.flush()
 
     def done(self) -> None:

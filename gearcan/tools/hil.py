@@ -127,7 +127,9 @@ class OutputReader:
         self.e2e_errors = 0
 
     def can_filters(self) -> list[dict[str, Any]]:
-        return [{"can_id": self.frame_id, "can_mask": 0x1FFFFFFF if self.extended else 0x7FF, "extended": self.extended}]
+        return [
+            {"can_id": self.frame_id, "can_mask": 0x1FFFFFFF if self.extended else 0x7FF, "extended": self.extended}
+        ]
 
     def decode(self, msg: can.Message, t_s: float) -> OutputSample | None:
         if msg.arbitration_id != self.frame_id or msg.is_error_frame:

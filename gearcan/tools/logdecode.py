@@ -85,6 +85,10 @@ class LogRead:
     counter: _CountingFile | None = None
     problems: list[str] = field(default_factory=list)
     frames: int = 0
+    skipped: int = 0
+    """candump lines passed over by the ID pre-filter (counted as unknown IDs, never parsed into messages)."""
+    skipped_t_first: float = math.nan
+    skipped_t_last: float = math.nan
 
     @property
     def fraction(self) -> float:
@@ -102,12 +106,21 @@ def _reader_class(path: Path) -> tuple[type[can.io.generic.MessageReader], bool]
     cls = MESSAGE_READERS.get(suffix)
     if cls is None:
         known = ", ".join(sorted(MESSAGE_READERS))
-        raise InputError(f"{path}: unknown log format {''.join(path.suffixes) or '(no suffix)'!r} (python-can reads {known}, and .gz of them)")
+        raise InputError(
+            f"{path}: unknown log format {''.join(path.suffixes) or '(no suffix)'!r} "
+            f"(python-can reads {known}, and .gz of them)"
+        )
     return cls, gz
 
 
-def iter_log(path: str | Path, state: LogRead | None = None) -> Iterator[can.Message]:
-    """Frames of a log, tolerant of bad records (see the module docstring); problems go to ``state.problems``."""
+def iter_log(
+    path: str | Path, state: LogRead | None = None, keep_keys: frozenset[int] | None = None
+) -> Iterator[can.Message]:
+    """Frames of a log, tolerant of bad records (see the module docstring); problems go to ``state.problems``.
+
+    ``keep_keys`` (frame keys, ``gearcan.canio.dbc.frame_key``): for candump files, lines of other IDs are counted in
+    ``state.skipped`` and not parsed (a whole-bus log is mostly frames nobody subscribed to); error frames and lines
+    the filter cannot read are passed on to python-can's reader as they are."""
     p = Path(path)
     st = state or LogRead(path=p)
     if not p.is_file():
@@ -125,7 +138,7 @@ def iter_log(path: str | Path, state: LogRead | None = None) -> Iterator[can.Mes
         except Exception as exc:
             st.problems.append(f"{p.name}: read stopped after {st.frames} frames: {type(exc).__name__}: {exc}")
         return
-    raw = open(p, "rb")  # noqa: SIM115 - closed in finally
+    raw = open(p, "rb")  # closed in finally
     st.counter = _CountingFile(raw)
     buffered = io.BufferedReader(st.counter, buffer_size=1 << 16)
     f: Any = gzip.GzipFile(fileobj=buffered, mode="rb") if gz else buffered
@@ -133,7 +146,7 @@ def iter_log(path: str | Path, state: LogRead | None = None) -> Iterator[can.Mes
         if text:
             tf = io.TextIOWrapper(f, encoding="utf-8", errors="replace", newline=None)
             resumable = cls is can.CanutilsLogReader
-            lines = _LineCounter(tf)
+            lines = _LineCounter(tf, keep_keys if resumable else None, st)
             last_bad = -1
             while True:
                 try:
@@ -178,23 +191,65 @@ def iter_log(path: str | Path, state: LogRead | None = None) -> Iterator[can.Mes
         raw.close()
 
 
-class _LineCounter:
-    """A text-file stand-in for python-can's text readers that counts lines and keeps the last one."""
+_CAN_ERR_FLAG = 0x20000000
 
-    def __init__(self, f: io.TextIOBase) -> None:
+
+class _LineCounter:
+    """A text-file stand-in for python-can's text readers that counts lines and keeps the last one; with ``keep``
+    (candump only) it drops the lines of frame IDs not in ``keep``."""
+
+    def __init__(self, f: io.TextIOBase, keep: frozenset[int] | None = None, st: LogRead | None = None) -> None:
         self._f = f
         self.n = 0
         self.last = ""
         self.closed = False
+        self._keep = keep
+        self._st = st
+        self._last_skipped = ""
 
     def __iter__(self) -> _LineCounter:
         return self
 
     def __next__(self) -> str:
-        line = next(self._f)
-        self.n += 1
-        self.last = line
-        return line
+        keep = self._keep
+        if keep is None:
+            line = next(self._f)
+            self.n += 1
+            self.last = line
+            return line
+        f = self._f
+        st = self._st
+        assert st is not None
+        while True:
+            try:
+                line = next(f)
+            except StopIteration:
+                if self._last_skipped:
+                    st.skipped_t_last = _candump_time(self._last_skipped)
+                    self._last_skipped = ""
+                raise
+            self.n += 1
+            self.last = line
+            parts = line.split(None, 3)
+            if len(parts) < 3 or "#" not in parts[2]:
+                return line
+            ident = parts[2].split("#", 1)[0]
+            try:
+                can_id = int(ident, 16)
+            except ValueError:
+                return line
+            if can_id & _CAN_ERR_FLAG:
+                return line
+            key = (can_id & 0x1FFFFFFF) | (1 << 31) if len(ident) > 3 else can_id
+            if key in keep:
+                if self._last_skipped:
+                    st.skipped_t_last = _candump_time(self._last_skipped)
+                    self._last_skipped = ""
+                return line
+            if st.skipped == 0 and st.frames == 0:
+                st.skipped_t_first = _candump_time(line)
+            st.skipped += 1
+            self._last_skipped = line
 
     def readline(self) -> str:
         line = self._f.readline()
@@ -216,6 +271,13 @@ class _LineCounter:
         pass
 
 
+def _candump_time(line: str) -> float:
+    try:
+        return float(line.split(None, 1)[0][1:-1])
+    except (ValueError, IndexError):
+        return math.nan
+
+
 def decode_log(
     path: str | Path,
     decoder: Decoder,
@@ -224,10 +286,19 @@ def decode_log(
     """Read and decode a log with the gateway's decoder. Raises InputError when the log has no frame at all, or
     none of its frames carries the required inputs (a DBC/config that does not match the log)."""
     st = LogRead(path=Path(path))
-    it = iter_log(path, st)
+    it = iter_log(path, st, frozenset(decoder.keys))
     if progress is not None:
         it = _with_progress(it, st, progress)
     decoded = decode_messages(decoder, it)
+    if st.skipped:
+        decoded.n_messages += st.skipped
+        decoded.bad_counts["unknown_id"] = decoded.bad_counts.get("unknown_id", 0) + st.skipped
+        for t in (st.skipped_t_first, st.skipped_t_last):
+            if math.isfinite(t):
+                first = decoded.t_first_s
+                decoded.t_first_s = t if not math.isfinite(first) else min(first, t)
+                last = decoded.t_last_s
+                decoded.t_last_s = t if not math.isfinite(last) else max(last, t)
     if decoded.n_messages == 0:
         raise InputError(f"{path}: no CAN frames in the log" + ("; " + "; ".join(st.problems) if st.problems else ""))
     missing = [s for s in decoder.specs if s.required and decoded.streams[s.name][0].size == 0]
@@ -298,6 +369,9 @@ class TickInputs:
     omega_w_rad_s: FloatArray
     T_e_Nm: FloatArray
     clutch: FloatArray
+    reverse: FloatArray
+    """The discrete output psi for the core (as ``Pipeline._reverse``): 1 backwards / reverse light on, 0 known
+    forwards / light off, NaN unknown or timed out."""
     specs: tuple[InputSpec, ...]
 
     def __len__(self) -> int:
@@ -339,9 +413,19 @@ def tick_inputs(decoded: DecodedLog, specs: tuple[InputSpec, ...], period_s: flo
             ww = np.where(neg, -ww, ww)
     te = np.where(tout["engine_torque"], np.nan, values["engine_torque"]) if "engine_torque" in values else nan
     cl = np.where(tout["clutch"], np.nan, values["clutch"]) if "clutch" in values else nan
+    rev = nan.copy()
+    if "reverse_light" in values:
+        light = values["reverse_light"]
+        with np.errstate(invalid="ignore"):
+            rev = np.where(tout["reverse_light"] | np.isnan(light), np.nan, (light > 0.5).astype(float))
+    if "wheel_direction" in values:
+        d = np.where(tout["wheel_direction"], np.nan, values["wheel_direction"])
+        with np.errstate(invalid="ignore"):
+            rev = np.where(d < 0, 1.0, np.where(d > 0, 0.0, rev))
     return TickInputs(
         t0_s=t0, t_s=rel, period_s=period_s, values=values, age_s=ages, timed_out=tout, stale_required=stale,
-        never_seen_required=init_ok & stale, omega_e_rad_s=we, omega_w_rad_s=ww, T_e_Nm=te, clutch=cl, specs=specs,
+        never_seen_required=init_ok & stale, omega_e_rad_s=we, omega_w_rad_s=ww, T_e_Nm=te, clutch=cl, reverse=rev,
+        specs=specs,
     )  # fmt: skip
 
 

@@ -102,8 +102,8 @@ def replay(
     schedule = list(_timeline(messages, speed, 1, keep)) if loops == 1 else None
 
     def frames() -> Iterable[can.Message]:
-        src: Iterable[tuple[int, float, can.Message]] = schedule if schedule is not None else _timeline(
-            messages, speed, loops, keep
+        src: Iterable[tuple[int, float, can.Message]] = (
+            schedule if schedule is not None else _timeline(messages, speed, loops, keep)
         )
         for j, t_sched, m in src:
             stats.loops = j + 1

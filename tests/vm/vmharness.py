@@ -180,7 +180,7 @@ def run_scenarios(
     """Run ``scenarios/<mode>.sh`` once (natively or in the VM) writing ``<name>.json`` files into results_dir."""
     results_dir.mkdir(parents=True, exist_ok=True)
     script = SCENARIOS / f"{mode}.sh"
-    args = [str(results_dir), python or sys.executable, str(REPO), *(only or [])]
+    args = [str(results_dir), python or sys.executable, str(REPO), backend.kind, *(only or [])]
     console = results_dir / "console.log"
     if backend.kind == "vm":
         cmd = [str(VCAN_VM), "--results", str(results_dir), "--timeout", str(int(timeout_s))]
@@ -208,6 +208,64 @@ def run_scenarios(
     }
     (results_dir / "_host.json").write_text(json.dumps(host, indent=2))
     return info
+
+
+@dataclass
+class VmRun:
+    info: RunInfo
+    results: dict[str, dict[str, Any]]
+
+    def scenario(self, name: str) -> dict[str, Any]:
+        """The data of scenario ``name``; skips when it skipped, fails with its error or a missing result."""
+        import pytest
+
+        r = self.results.get(name)
+        if r is None:
+            pytest.fail(
+                f"scenario {name!r} left no result (runner exit {self.info.returncode}, results in "
+                f"{self.info.results_dir}); console tail:\n{console_tail(self.info)}"
+            )
+        if r["status"] == "skip":
+            pytest.skip(f"{name}: {r['reason']}")
+        if r["status"] != "ok":
+            pytest.fail(f"scenario {name!r} failed: {r.get('reason')}\n{r.get('traceback', '')}")
+        return dict(r["data"])
+
+    def realtime_problem(self) -> str | None:
+        """Why real-time bounds (jitter, gaps, resume and stop times) cannot be judged on this run, or None.
+
+        Natively they always are. Under software emulation a gateway tick costs 20-40 times its native ~0.1 ms of
+        CPU (3.7 ms of the 12 ms period measured here), and on a loaded host more; its timer and scheduling jitter
+        is tens of ms. Beyond ``GEARCAN_VM_RT_TICK_MS`` (default 1.0 ms; or a 1M-iteration Python loop slower than
+        ``GEARCAN_VM_RT_LOOP_S``, default 1.0 s, where no tick was measured; native: ~0.14 ms and ~0.2 s) a
+        missed bound says more about the emulator than about gearcan, so those tests skip and say so.
+        ``GEARCAN_VM_REALTIME=1`` asserts them anyway, ``=0`` never.
+        """
+        force = os.environ.get("GEARCAN_VM_REALTIME", "")
+        if force == "1" or (self.info.backend.kind == "native" and force != "0"):
+            return None
+        speed = self.results.get("_meta", {}).get("speed", {})
+        tick, loop = speed.get("tick_ms"), speed.get("python_loop_1M_s")
+        if force == "0":
+            what, ok = "GEARCAN_VM_REALTIME=0", False
+        elif tick is not None:
+            limit = float(os.environ.get("GEARCAN_VM_RT_TICK_MS", "1.0"))
+            what, ok = f"one gateway tick costs {tick:.2f} ms of CPU in this VM (limit {limit} ms)", tick <= limit
+        elif loop is not None:
+            limit = float(os.environ.get("GEARCAN_VM_RT_LOOP_S", "1.0"))
+            what, ok = f"a 1M-step Python loop takes {loop:.2f} s in this VM (limit {limit} s)", loop <= limit
+        else:
+            what, ok = "the VM's speed was not measured", False
+        if ok:
+            return None
+        return f"real-time bound not judged: {what}; software emulation, not gearcan (GEARCAN_VM_REALTIME=1 forces it)"
+
+    def require_realtime(self) -> None:
+        import pytest
+
+        problem = self.realtime_problem()
+        if problem:
+            pytest.skip(problem)
 
 
 def load_json(path: Path) -> dict[str, Any] | None:

@@ -95,6 +95,7 @@ class OutFrame:
     confidence: int
     signatures: int
     timed_out: int
+    raw: bytes = b""
 
 
 def decode_output(data: bytes, t_s: float = math.nan, data_id: int = DATA_ID) -> OutFrame:
@@ -111,6 +112,7 @@ def decode_output(data: bytes, t_s: float = math.nan, data_id: int = DATA_ID) ->
         confidence=data[3] & 0x7F,
         signatures=data[4] | data[5] << 8,
         timed_out=data[6],
+        raw=bytes(data),
     )
 
 

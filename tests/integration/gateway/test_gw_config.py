@@ -37,6 +37,7 @@ def test_shipped_configs_validate_and_build(name: str) -> None:
 BAD = [
     ({"bus": {"bitrate": "fast"}}, "bus.bitrate: 'fast' is not an integer"),
     ({"bus": {"colour": 1}}, "bus.colour: unknown key"),
+    ({"bus": {"interface": "socketcann"}}, "bus.interface: 'socketcann' is not one of"),
     ({"signals": {"engine_speed": {"unit": "rpmm"}}}, "signals.engine_speed.unit: 'rpmm' is not one of rpm, rad_s"),
     ({"signals": {"engine_speed": {"signal": "EngineData.Nope"}}}, "signals.engine_speed.signal: 'EngineData.Nope'"),
     ({"signals": {"wheel_speed": {"combine": "median"}}}, "signals.wheel_speed.combine: 'median' is not one of"),

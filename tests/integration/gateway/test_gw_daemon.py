@@ -11,12 +11,13 @@ from pathlib import Path
 from typing import Any
 
 import can
+import numpy as np
 import pytest
 from gw_helpers import (
     PERIOD_S,
     OutputCapture,
     check_counters,
-    lockstep,
+    decode_output,
     traffic,
     unique_channel,
     write_config,
@@ -24,10 +25,11 @@ from gw_helpers import (
 
 from gearcan.canio.bus import open_bus
 from gearcan.canio.decoder import BadInput
+from gearcan.canio.encoder import gear_code
 from gearcan.canio.signalmap import ENGINE_SPEED, WHEEL_SPEED
 from gearcan.config.service import BusConfig, load_service_config
-from gearcan.core.hold import tick_grid
-from gearcan.service.build import build_gateway
+from gearcan.core.types import Inputs
+from gearcan.service.build import build_estimator, build_gateway
 from gearcan.service.daemon import Daemon
 from gearcan.service.player import Player
 from gearcan.service.sdnotify import SdNotifier
@@ -35,6 +37,16 @@ from gearcan.service.signals import SignalFlags
 from gearcan.sim import simulate
 
 SCALE = 2.0
+INPUTS = (
+    "engine_speed",
+    "wheel_speed",
+    "engine_torque",
+    "clutch",
+    "brake",
+    "wheel_direction",
+    "reverse_light",
+    "reference_gear",
+)
 
 
 @pytest.fixture(scope="module")
@@ -66,14 +78,19 @@ class Harness:
 
 @contextlib.contextmanager
 def running(tmp_path: Path, scale: float = SCALE, bus_factory=None, **changes: Any) -> Iterator[Harness]:
-    """The daemon in a thread on a fresh virtual channel. Input timeouts are raised to 300 ms so that CPU stalls of
+    """The daemon in a thread on a fresh virtual channel. Input timeouts are raised to 1 s so that CPU stalls of
     this shared machine do not show up as input timeouts (the test asserts no timing)."""
-    changes = {"signals": {n: {"timeout_ms": 300} for n in ("engine_speed", "wheel_speed", "engine_torque")}, **changes}
+    changes = {"signals": {n: {"timeout_ms": 1000} for n in INPUTS}, **changes}
     channel = unique_channel()
     path = write_config(tmp_path, channel, **changes)
     gw = build_gateway(load_service_config(path))
     daemon = Daemon(
-        gw, config_path=path, notifier=SdNotifier({}), flags=SignalFlags(), time_scale=scale, bus_factory=bus_factory
+        gw,
+        config_path=path,
+        notifier=SdNotifier({}),
+        flags=SignalFlags(),
+        time_scale=scale,
+        bus_factory=(lambda: bus_factory(channel)) if bus_factory else None,
     )
     th = threading.Thread(target=daemon.run, daemon=True)
     capture = OutputCapture()
@@ -87,6 +104,7 @@ def running(tmp_path: Path, scale: float = SCALE, bus_factory=None, **changes: A
     finally:
         daemon.flags.stop.set()
         th.join(2)
+        time.sleep(0.1)  # the last frames reach the capture
         notifier.stop()
         cap_bus.shutdown()
         ecu.shutdown()
@@ -96,13 +114,16 @@ def running(tmp_path: Path, scale: float = SCALE, bus_factory=None, **changes: A
 def test_real_time_output_is_cyclic_protected_and_follows_the_offline_pipeline(tmp_path, paper_launch) -> None:
     run, msgs = paper_launch
     part = [m for m in msgs if m.timestamp <= 6.0]
+    ticks_seen = []
     with running(tmp_path) as h:
+        h.daemon.pipeline.on_tick = ticks_seen.append
         player = h.play(part)
         player.join(10)
         time.sleep(0.05)
-        frames = h.capture.snapshot()
+        h.daemon.pipeline.on_tick = None
         d = h.daemon
-        stats = d.pipeline.stats
+    frames = h.capture.snapshot()
+    stats = d.pipeline.stats
     assert player.sent == len(part)
     # every valid input frame arrived and was used (no drop, nothing lost)
     assert d.listener.dropped == 0
@@ -114,18 +135,33 @@ def test_real_time_output_is_cyclic_protected_and_follows_the_offline_pipeline(t
     assert d.stats.tx_ok == stats.ticks - d.stats.ticks_missed == len(frames)
     assert all(f.crc_ok for f in frames)
     check_counters(frames, max_step=1 if d.stats.ticks_missed == 0 else 14)
-    # the decoded gear follows the lock-step pipeline on the same traffic (real-time sampling differs slightly)
-    gw2 = build_gateway(load_service_config(tmp_path / "gw.yaml"))
-    ticks = tick_grid(0.0, 6.0, PERIOD_S)
-    ref = [r.gear for r in lockstep(gw2.pipeline, part, ticks)]
-    valid = [f for f in frames if f.status in (1, 2)]
-    assert len(valid) > 0.5 * len(frames)
-    t_first = part[0].timestamp
-    agree = 0
-    for f in valid:
-        k = int(round(((f.t_s - player.t_start) * SCALE + t_first) / PERIOD_S))
-        agree += f.gear in ref[max(k - 3, 0) : k + 4]
-    assert agree >= 0.85 * len(valid)
+    # the frames on the bus are the pipeline's frames, in order (a subsequence: late ticks are computed, not sent)
+    sent = [bytes(r.frame.data) for r in ticks_seen]
+    j = 0
+    for f in frames:
+        while j < len(sent) and sent[j] != f.raw:
+            j += 1
+        assert j < len(sent), "a frame on the bus that the pipeline did not produce"
+        j += 1
+    # ... and they carry what the core computes offline on the inputs the service held at those ticks
+    computed = [r for r in ticks_seen if r.estimate is not None]
+    k0 = ticks_seen.index(computed[0])
+    assert all(r.estimate is not None for r in ticks_seen[k0:]), "precondition: no timeout once started"
+    cols = np.array([r.inputs for r in ticks_seen[k0:]])
+    inputs = Inputs(
+        t_s=np.array([r.t_s for r in ticks_seen[k0:]]),
+        omega_e_rad_s=cols[:, 0],
+        omega_w_rad_s=cols[:, 1],
+        T_e_Nm=cols[:, 2],
+        clutch_pressed=cols[:, 3],
+        reverse=cols[:, 4],
+    )
+    batch = build_estimator(d.cfg, d.gw.vehicle, PERIOD_S).run(inputs)
+    for i, r in enumerate(ticks_seen[k0:]):
+        f = decode_output(bytes(r.frame.data))
+        row = batch.row(i)
+        assert f.gear == (gear_code(row.location) if row.valid else 15), (i, f, row)
+        assert f.confidence == (int(round(row.confidence * 100)) if row.valid else 0)
 
 
 def _frame(t: float, fid: int, data: bytes, **kw: Any) -> can.Message:
@@ -214,7 +250,7 @@ def test_input_timeout_then_recovery(tmp_path, paper_launch) -> None:
         time.sleep(0.2)
         frames = h.capture.snapshot()
         timeout_frames = [f for f in frames[-10:]]
-        assert all(f.status == 3 and f.gear == 15 and f.confidence == 0 for f in timeout_frames)
+        assert all(f.status == 3 and f.gear == 15 and f.confidence == 0 for f in timeout_frames), timeout_frames
         assert len({f.counter for f in timeout_frames}) == 1  # no estimate -> counter frozen
         assert all(f.timed_out & 0b11 == 0b11 for f in timeout_frames)  # engine and wheel speed bits
         n_before = len(frames)
@@ -245,7 +281,7 @@ def test_sighup_reload_switches_tuning_without_an_output_gap(tmp_path, paper_lau
         h.daemon.flags.reload = True
         assert h.wait_for(lambda: h.daemon.stats.reloads_failed == 1, 2)
         player.join(10)
-        frames = h.capture.snapshot()
+    frames = h.capture.snapshot()
     assert new_est.tuning.t_delay_s == pytest.approx(0.048)
     # no gap: a frame for every tick, before, during and after both reloads
     st = h.daemon.stats
@@ -304,22 +340,102 @@ class FaultyBus(can.BusABC):
         self.inner.shutdown()
 
 
-def test_bus_faults_keep_the_service_up_and_it_reconnects(tmp_path) -> None:
+def test_bus_faults_keep_the_service_up_and_it_reconnects(tmp_path, paper_launch) -> None:
+    run, msgs = paper_launch
     FaultyBus.instances.clear()
-    ch = unique_channel()
-    with running(tmp_path, scale=1.0, bus_factory=lambda: FaultyBus(ch), runtime={"reconnect_min_s": 0.05}) as h:
+    with running(tmp_path, scale=1.0, bus_factory=FaultyBus, runtime={"reconnect_min_s": 0.05}) as h:
         bus0 = FaultyBus.instances[0]
-        time.sleep(0.2)
-        bus0.tx_errno = errno.ENOBUFS  # no ACK / bus-off: frames dropped, counted, loop runs on
+        player = h.play([m for m in msgs if m.timestamp <= 4.0], scale=1.0)
         time.sleep(0.3)
-        assert h.daemon.stats.tx_enobufs >= 10
+        bus0.tx_errno = errno.ENOBUFS  # no ACK / bus-off: frames dropped, counted, loop runs on
+        assert h.wait_for(lambda: h.daemon.stats.tx_enobufs >= 10, 3)
         bus0.tx_errno = None
-        time.sleep(0.1)
+        # interface down: the socket stays, the state is reported, and clears once frames flow again
+        bus0.rx_errno = errno.ENETDOWN
+        assert h.wait_for(lambda: h.daemon.bus_state == "down", 3)
+        assert "bus down" in h.daemon.status_text(h.daemon.clock())
+        bus0.rx_errno = None
+        assert h.wait_for(lambda: h.daemon.bus_state == "ok", 3)
+        assert h.daemon.stats.reconnects == 0
+        # bus-off reported by an error frame; cleared by the restart (error frame) or once frames arrive again
+        h.ecu.send(can.Message(is_error_frame=True, arbitration_id=0x040, is_extended_id=False, timestamp=0))
+        assert h.wait_for(lambda: h.daemon.stats.bus_off_events == 1, 3)
+        h.ecu.send(can.Message(is_error_frame=True, arbitration_id=0x100, is_extended_id=False, timestamp=0))
+        assert h.wait_for(lambda: h.daemon.bus_state == "ok", 3)
+        # interface unregistered: close and re-create the bus, resume the output
         sent_before = bus0.sent
-        bus0.rx_errno = errno.ENODEV  # interface unregistered: must close and re-create the bus
+        bus0.rx_errno = errno.ENODEV
         assert h.wait_for(lambda: len(FaultyBus.instances) >= 2 and h.daemon.bus_state == "ok", 5)
         assert h.daemon.stats.reconnects >= 1
         bus1 = FaultyBus.instances[-1]
         assert h.wait_for(lambda: bus1.sent > 20, 3), "output did not resume on the new bus"
         assert h.daemon.healthy(h.daemon.clock())
+        player.stop()
     assert bus0.sent >= sent_before
+
+
+def test_listener_uses_frame_timestamps_bounds_its_queue_and_survives_errors() -> None:
+    from gearcan.service.listener import QueueListener
+
+    lst = QueueListener(maxsize=3)
+    now_wall = time.time()
+    lst.on_message_received(can.Message(timestamp=now_wall - 0.005, arbitration_id=1))  # kernel stamp 5 ms ago
+    lst.on_message_received(can.Message(timestamp=12.5, arbitration_id=2))  # not wall clock: callback time
+    lst.on_message_received(can.Message(timestamp=now_wall + 10, arbitration_id=3))  # in the future: callback time
+    lst.on_message_received(can.Message(timestamp=now_wall, arbitration_id=4))  # queue full: dropped, counted
+    t_after = time.monotonic()
+    (t1, m1), (t2, _), (t3, _) = lst.drain()
+    assert m1.arbitration_id == 1 and lst.frame_stamped == 1 and lst.dropped == 1 and lst.received == 3
+    assert t_after - t1 >= 0.005 and t_after - t2 < 0.005 and t_after - t3 < 0.005
+    lst.on_error(can.CanOperationError("Network is down", error_code=errno.ENETDOWN))
+    assert lst.errors == 1 and lst.last_error_errno == errno.ENETDOWN and lst.fatal_errors == 0
+    lst.on_error(OSError(errno.ENODEV, "No such device"))
+    assert lst.fatal_errors == 1
+
+
+class _RecordingNotifier(SdNotifier):
+    def __init__(self) -> None:
+        super().__init__({"WATCHDOG_USEC": "40000"})  # ping every 20 ms
+        self.lines: list[str] = []
+
+    def notify(self, *lines: str) -> bool:
+        self.lines.extend(lines)
+        return True
+
+
+def test_watchdog_pings_only_while_healthy(tmp_path, paper_launch) -> None:
+    run, msgs = paper_launch
+    channel = unique_channel()
+    timeouts = {"signals": {n: {"timeout_ms": 1000} for n in INPUTS}}  # no input timeout from CPU stalls
+    gw = build_gateway(load_service_config(write_config(tmp_path, channel, **timeouts)))
+    sd = _RecordingNotifier()
+    daemon = Daemon(gw, notifier=sd, flags=SignalFlags())
+    th = threading.Thread(target=daemon.run, daemon=True)
+    th.start()
+    try:
+        assert daemon.ready.wait(5)
+        time.sleep(0.3)
+        assert sd.lines.count("WATCHDOG=1") >= 3  # healthy (inputs missing is reported, not unhealthy)
+
+        def broken(*a: Any, **k: Any) -> Any:
+            raise RuntimeError("estimator bug")
+
+        # feed inputs so that the estimator is stepped, and make it fail on every step
+        ecu = can.Bus(interface="virtual", channel=channel, ignore_config=True, preserve_timestamps=True)
+        player = Player(ecu, [m for m in msgs if m.timestamp <= 3.0])
+        player.start()
+        time.sleep(0.3)
+        daemon.pipeline.estimator.step = broken  # type: ignore[method-assign]
+        time.sleep(0.2)
+        n = sd.lines.count("WATCHDOG=1")
+        time.sleep(0.4)
+        assert daemon.pipeline.stats.estimator_errors > 10
+        assert sd.lines.count("WATCHDOG=1") == n  # no more pings: systemd will restart the service
+        assert daemon.pipeline.last is not None and daemon.pipeline.last.status == 4  # output still flows: fault
+        player.stop()
+        player.join(2)
+        ecu.shutdown()
+    finally:
+        daemon.flags.stop.set()
+        th.join(2)
+    assert "STOPPING=1" in sd.lines and sd.lines[0] == "READY=1"

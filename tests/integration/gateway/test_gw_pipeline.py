@@ -49,12 +49,18 @@ def test_output_equals_offline_core_on_the_same_inputs(gateway, paper_launch) ->
         spec = next(s for s in gateway.specs if s.name == name)
         return np.where(age <= spec.timeout_s, values, np.nan)
 
+    # psi 'reverse' as the pipeline derives it: the direction when known, else the reverse light
+    direction, light = held("wheel_direction"), held("reverse_light")
+    with np.errstate(invalid="ignore"):
+        reverse = np.where(np.isnan(light), np.nan, (light > 0.5).astype(float))
+        reverse = np.where(direction < 0, 1.0, np.where(direction > 0, 0.0, reverse))
     inputs = Inputs(
         t_s=tk,
         omega_e_rad_s=held("engine_speed"),
         omega_w_rad_s=held("wheel_speed"),
         T_e_Nm=held("engine_torque"),
         clutch_pressed=held("clutch"),
+        reverse=reverse,
     )
     est = build_estimator(gateway.config, gateway.vehicle, PERIOD_S)
     batch = est.run(inputs)

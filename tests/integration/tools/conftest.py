@@ -1,16 +1,11 @@
-"""Fixtures of the tools tests: paths of the shipped configs and the shared Subaru log (skipped when absent)."""
+"""Fixtures of the tools tests."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
-
-ROOT = Path(__file__).resolve().parents[3]
-SUBARU_DIR = ROOT.parent / "shared" / "data" / "subaru-wrx-sti"
-SUBARU_LOG = SUBARU_DIR / "allgears.log"
-SUBARU_CFG = ROOT / "config" / "subaru-wrx-sti.yaml"
-DEMO_CFG = ROOT / "config" / "demo.yaml"
+from tools_paths import SUBARU_LOG
 
 
 @pytest.fixture

@@ -10,7 +10,7 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
-from conftest import SUBARU_CFG
+from tools_paths import DEMO_CFG, SUBARU_CFG
 
 from gearcan.canio.encoder import gear_code
 from gearcan.cli import main as cli_main
@@ -73,7 +73,17 @@ def test_subaru_targets_with_calibrated_vehicle(subaru_log: Path, tmp_path: Path
     assert (out / "plot.png").stat().st_size > 10_000
 
 
-FORMATS = [".log", ".asc", ".blf", ".trc", ".csv", ".log.gz", ".asc.gz", ".trc.gz", ".csv.gz"]  # python-can writers (.mf4: asammdf)
+FORMATS = [
+    ".log",
+    ".asc",
+    ".blf",
+    ".trc",
+    ".csv",
+    ".log.gz",
+    ".asc.gz",
+    ".trc.gz",
+    ".csv.gz",
+]  # python-can writers (.mf4: asammdf)
 
 
 @pytest.mark.parametrize("suffix", FORMATS)
@@ -103,7 +113,7 @@ def test_bad_lines_are_skipped_and_reported(subaru_log: Path, tmp_path: Path) ->
     bad = list(lines)
     bad[100] = bad[100][:17]  # truncated line
     bad[2000] = "garbage \x00\x01 not a frame"
-    bad[2500] = "(1757618288.0) can0 7FF#ZZ"  # bad hex
+    bad[2500] = "(1757618288.0) can0 140#ZZ"  # bad hex in a subscribed frame
     bad.insert(3000, "(1757618288.5) can0 5A5#0102")  # unknown ID: counted, not a problem
     path = tmp_path / "bad.log"
     path.write_text("\n".join(bad) + "\n")
@@ -145,20 +155,16 @@ def test_truncated_gzip_keeps_the_good_part(subaru_log: Path, tmp_path: Path) ->
 
 
 def test_empty_log_is_a_clear_error(tmp_path: Path, capsys) -> None:
-    if not SUBARU_CFG.parent.parent.parent.joinpath("shared").exists():
-        pytest.skip("shared folder absent")
     path = tmp_path / "empty.log"
     path.write_text("")
     with pytest.raises(InputError, match="no CAN frames"):
-        _analyze(path)
-    assert cli_main(["analyze", str(path), "--config", str(SUBARU_CFG), "--out", str(tmp_path / "o")]) != 0
+        _analyze(path, DEMO_CFG)
+    assert cli_main(["analyze", str(path), "--config", str(DEMO_CFG), "--out", str(tmp_path / "o")]) != 0
     assert "error:" in capsys.readouterr().err
 
 
 def test_dbc_that_does_not_match_is_a_clear_error(subaru_log: Path, tmp_path: Path) -> None:
     # the demo config's DBC (example vehicle) against the Subaru log: no frame carries its inputs
-    from conftest import DEMO_CFG
-
     with pytest.raises(InputError, match="does the DBC/config match"):
         _analyze(subaru_log, DEMO_CFG)
 

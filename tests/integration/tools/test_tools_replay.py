@@ -18,7 +18,9 @@ def _write_log(path: Path, n: int = 120, period_s: float = 0.01, seed: int = 0) 
     rng = np.random.default_rng(seed)
     t = 1_700_000_000.0 + np.cumsum(period_s + rng.uniform(-0.002, 0.002, n))
     msgs = [
-        can.Message(timestamp=float(ti), arbitration_id=0x100 + (i % 3), data=bytes([i % 256] * 8), is_extended_id=False)
+        can.Message(
+            timestamp=float(ti), arbitration_id=0x100 + (i % 3), data=bytes([i % 256] * 8), is_extended_id=False
+        )
         for i, ti in enumerate(t)
     ]
     with can.Logger(str(path)) as log:

@@ -4,8 +4,8 @@ import numpy as np
 from hm import simulate_gear_schedule
 
 from gearcan.core.registry import make_estimator
-from gearcan.core.types import R
 from gearcan.core.residuals import ResidualBank
+from gearcan.core.types import R
 
 
 def test_poles_are_placed(vehicle):

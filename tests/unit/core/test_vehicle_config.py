@@ -11,7 +11,7 @@ from gearcan.errors import ConfigError
 def test_default_vehicle(vehicle):
     assert vehicle.n_forward == 5 and vehicle.has_reverse
     assert vehicle.gear(1).tau == pytest.approx(1 / (3.727 * 3.74))
-    assert vehicle.j_w_kgm2 == pytest.approx(1300 * 0.3**2 + 3.2)
+    assert vehicle.j_w_kgm2 == pytest.approx(1300 * 0.305**2 + 3.2)
     assert vehicle.gear(R).tau > 0  # unsigned wheel speeds
 
 

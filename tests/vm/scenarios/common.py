@@ -32,13 +32,113 @@ class Skip(Exception):
     """A scenario cannot run yet (a component is a stub); the message says which and why."""
 
 
+class ForkProc:
+    """A ``gearcan`` command in a forked child of the pre-imported runner: a separate process, started in ms.
+
+    Under software emulation one Python start that imports numpy/scipy/cantools/python-can takes minutes, so the
+    VM runner imports the gearcan stack once and forks a child per command (``gearcan.cli.main(argv)``), instead
+    of exec-ing ``python -m gearcan`` each time. Same interface as the part of ``subprocess.Popen`` used here.
+    """
+
+    def __init__(self, args: list[str], log: Path, env: dict[str, str] | None) -> None:
+        self.args = args
+        self.returncode: int | None = None
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the child: never returns
+            rc = 1
+            try:
+                fd = os.open(log, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+                null = os.open(os.devnull, os.O_RDONLY)
+                os.dup2(null, 0)
+                os.dup2(fd, 1)
+                os.dup2(fd, 2)
+                for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGCHLD):
+                    signal.signal(sig, signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL)
+                if env is not None:
+                    os.environ.clear()
+                    os.environ.update(env)
+                sys.argv = ["gearcan", *args]
+                from gearcan.cli import main as gearcan_main
+
+                rc = int(gearcan_main(args) or 0)
+            except SystemExit as exc:
+                rc = exc.code if isinstance(exc.code, int) else 1
+            except BaseException:
+                traceback.print_exc()
+                rc = 1
+            finally:
+                try:
+                    sys.stdout.flush()
+                    sys.stderr.flush()
+                finally:
+                    os._exit(rc)
+        self.pid = pid
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if deadline is not None and time.monotonic() > deadline:
+                raise subprocess.TimeoutExpired(self.args, timeout or 0.0)
+            time.sleep(0.05)
+        assert self.returncode is not None
+        return self.returncode
+
+    def send_signal(self, sig: int) -> None:
+        if self.poll() is None:
+            os.kill(self.pid, sig)
+
+    def kill(self) -> None:
+        self.send_signal(signal.SIGKILL)
+
+
+def preimport_gearcan() -> float:
+    """Import every gearcan module once (plots excepted), so forked commands start at once; returns seconds."""
+    import importlib
+    import pkgutil
+
+    t = time.monotonic()
+    import gearcan
+
+    for info in pkgutil.walk_packages(gearcan.__path__, "gearcan."):
+        if info.name.endswith("__main__") or any(
+            w in info.name for w in ("plot", "calib", "calreport", "perf", "demo")
+        ):
+            continue  # not used by run/sim/analyze; scipy.ndimage and matplotlib cost tens of seconds here
+        try:
+            importlib.import_module(info.name)
+        except Exception:
+            pass
+    return time.monotonic() - t
+
+
 @dataclass
 class Ctx:
     results: Path
     python: str
     repo: Path
+    fork: bool = False
     t0: float = field(default_factory=time.monotonic)
-    procs: list[subprocess.Popen[bytes]] = field(default_factory=list)
+    procs: list[Any] = field(default_factory=list)
+
+    def run_gearcan(self, name: str, args: list[str], env: dict[str, str] | None = None) -> Any:
+        """Start ``gearcan ARGS`` as its own process (forked when ``fork``), output into ``<name>.log``."""
+        if not self.fork:
+            return self.start(name, self.gearcan(*args), env=env)
+        log = self.path(f"{name}.log")
+        with log.open("a") as f:
+            f.write(f"$ gearcan {' '.join(args)}   (forked)\n")
+        proc = ForkProc(args, log, env)
+        self.procs.append(proc)
+        return proc
 
     def path(self, name: str) -> Path:
         return self.results / name
@@ -66,7 +166,7 @@ class Ctx:
         self.procs.clear()
 
 
-def stop(proc: subprocess.Popen[bytes], sig: int = signal.SIGINT, timeout_s: float = 5.0) -> tuple[int, float]:
+def stop(proc: Any, sig: int = signal.SIGINT, timeout_s: float = 5.0) -> tuple[int, float]:
     """Send ``sig``, wait; returns (exit code, seconds it took); kills after ``timeout_s``."""
     t = time.monotonic()
     if proc.poll() is None:
@@ -85,12 +185,14 @@ def run(cmd: list[str], timeout_s: float = 120.0, cwd: Path | None = None) -> su
 
 def stub_reason(ctx: Ctx, command: str) -> str | None:
     """Why ``gearcan <command>`` cannot be used yet (its --help says "not implemented yet"), or None."""
-    proc = run(ctx.gearcan(command, "--help"), timeout_s=120)
-    text = proc.stdout + proc.stderr
-    if "not implemented yet" in text:
+    import importlib
+
+    try:
+        help_text = str(importlib.import_module(f"gearcan.commands.{command}").HELP)
+    except Exception as exc:  # a command module that does not even import
+        return f"`gearcan {command}` does not import: {type(exc).__name__}: {exc}"
+    if "not implemented yet" in help_text:
         return f"`gearcan {command}` is still a stub (its --help says 'not implemented yet')"
-    if proc.returncode != 0:
-        return f"`gearcan {command} --help` failed ({proc.returncode}): {text.strip()[-200:]}"
     return None
 
 
@@ -257,23 +359,42 @@ def ensure_vcan(*names: str) -> None:
 Scenario = Callable[[Ctx], dict[str, Any]]
 
 
-def main(scenarios: dict[str, Scenario], argv: list[str] | None = None) -> int:
+def main(
+    scenarios: dict[str, Scenario],
+    argv: list[str] | None = None,
+    can_fork: bool = True,
+    speed: Callable[[Ctx], dict[str, Any]] | None = None,
+) -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--results", type=Path, required=True)
     parser.add_argument("--python", default=sys.executable)
+    parser.add_argument(
+        "--backend", default="native", help="native or vm (vm: fork commands from a pre-imported runner)"
+    )
     parser.add_argument("only", nargs="*")
     args = parser.parse_args(argv)
     args.results.mkdir(parents=True, exist_ok=True)
-    ctx = Ctx(results=args.results, python=args.python, repo=REPO)
+    fork = can_fork and os.environ.get("GEARCAN_VM_FORK", "1" if args.backend == "vm" else "0") == "1"
+    ctx = Ctx(results=args.results, python=args.python, repo=REPO, fork=fork)
     t_start = time.monotonic()
+    preimport_s = preimport_gearcan() if fork else None
     meta: dict[str, Any] = {
         "uname": os.uname().release,
         "python": sys.version.split()[0],
         "executable": sys.executable,
-        "backend": os.environ.get("GEARCAN_VM_BACKEND", "?"),
+        "backend": args.backend,
         "uptime_at_start_s": _uptime(),
+        "fork": fork,
+        "preimport_s": None if preimport_s is None else round(preimport_s, 2),
         "scenarios": {},
     }
+    meta["speed"] = {"python_loop_1M_s": round(python_loop_s(), 3)}
+    if speed is not None:
+        try:
+            meta["speed"].update(speed(ctx))
+        except Exception as exc:
+            meta["speed"]["error"] = f"{type(exc).__name__}: {exc}"
+    (args.results / "_meta.json").write_text(json.dumps(meta, indent=1))
     selected = [n for n in scenarios if not args.only or n in args.only]
     failed = 0
     for name in selected:
@@ -285,7 +406,7 @@ def main(scenarios: dict[str, Scenario], argv: list[str] | None = None) -> int:
             result = {"status": "ok", "data": data}
         except Skip as exc:
             result = {"status": "skip", "reason": str(exc)}
-        except Exception as exc:  # noqa: BLE001 - one scenario's failure must not stop the others
+        except Exception as exc:
             failed += 1
             result = {"status": "error", "reason": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc()}
         finally:
@@ -299,6 +420,15 @@ def main(scenarios: dict[str, Scenario], argv: list[str] | None = None) -> int:
     meta["elapsed_s"] = round(time.monotonic() - t_start, 2)
     (args.results / "_meta.json").write_text(json.dumps(meta, indent=1))
     return 1 if failed else 0
+
+
+def python_loop_s(n: int = 1_000_000) -> float:
+    """Seconds for a plain Python loop of n additions: this machine's speed (native ~0.2 s, under TCG ~3 s)."""
+    t = time.perf_counter()
+    acc = 0
+    for i in range(n):
+        acc += i
+    return time.perf_counter() - t
 
 
 def _uptime() -> float | None:

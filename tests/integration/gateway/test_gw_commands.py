@@ -1,0 +1,29 @@
+"""Smoke tests of `gearcan demo` and `gearcan perf` (structure only; the figures are not asserted)."""
+
+from __future__ import annotations
+
+import json
+
+from gearcan.cli import main as cli_main
+from gearcan.service import perf
+
+
+def test_demo_runs_and_prints_live_lines_and_a_summary(capsys) -> None:
+    rc = cli_main(["demo", "--maneuver", "paper-launch", "--speed", "4", "--duration", "3"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    lines = out.splitlines()
+    assert lines[0].startswith("gearcan demo: paper-launch")
+    live = [ln for ln in lines if "paper-launch " in ln and "%" in ln]
+    assert len(live) >= 10  # a line every 100 ms of simulated time
+    assert any(" valid " in ln or "initialising" in ln for ln in live)
+    assert "engagements" in out or "no engagement" in out
+
+
+def test_perf_pieces(tmp_path) -> None:
+    c = perf.measure_compute(perf.DEFAULT_CONFIG, "paper-launch")
+    assert c["n"] > 500 and 0 < c["p50"] <= c["p99"] <= c["max"]
+    res = perf.PerfResult(compute_tick_ms=c)
+    table = perf.format_table(res)
+    assert "compute per tick" in table and "max sustained input rate" in table
+    assert json.loads(json.dumps(perf.as_dict(res)))["compute_tick_ms"]["n"] == c["n"]
