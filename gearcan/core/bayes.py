@@ -39,6 +39,7 @@ the estimated torsion offset (k_i alpha), so only torque transients perturb the 
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -97,6 +98,11 @@ class BayesTuning:
     """While the switch stays pressed, the gear that was output when it closed is this much less likely a priori
     (a press opens the clutch, and a shift changes the gear)."""
     warmup_s: float = 0.060
+    confidence_knots: tuple[float, ...] = (0.0, 0.011, 0.146, 0.245, 0.352, 0.45, 0.556, 0.662, 0.767, 1.0)
+    confidence_values: tuple[float, ...] = (0.448, 0.448, 0.593, 0.627, 0.685, 0.731, 0.822, 0.930, 0.976, 0.976)
+    """Calibration map of the confidence: posterior of the output location -> probability that it is right, piecewise
+    linear through these points; an isotonic fit of the reliability curve of ``gearcan bench --suite full`` (seed 0).
+    Empty tuples: the raw posterior."""
     limits: GateLimits = GateLimits()
 
 
@@ -121,6 +127,12 @@ class BayesEstimator:
         t = tuning or BayesTuning()
         if not 0 < t.p_off <= t.p_on < 1:
             raise ValueError("need 0 < p_off <= p_on < 1")
+        if len(t.confidence_knots) != len(t.confidence_values) or any(
+            b <= a for a, b in zip(t.confidence_knots, t.confidence_knots[1:], strict=False)
+        ):
+            raise ValueError("confidence_knots must increase and match confidence_values")
+        if not all(0.0 <= v <= 1.0 for v in t.confidence_values):
+            raise ValueError("confidence_values must be in [0, 1]")
         if not (t.use_residual or t.use_ratio):
             raise ValueError("at least one of use_residual, use_ratio")
         self.vehicle = vehicle
@@ -344,11 +356,24 @@ class BayesEstimator:
                 out, conf = self._forward([math.exp(x - m) for x in ll], fresh, pressed)
             mask = self._mask()
             if low:
-                return Estimate(t_s, N, Validity.LOW_SPEED, mask, norms_t, self._p[0])
-            return Estimate(t_s, self._loc(out), Validity.OK, mask, norms_t, conf)
+                return Estimate(t_s, N, Validity.LOW_SPEED, mask, norms_t, self.calibrate(self._p[0]))
+            return Estimate(t_s, self._loc(out), Validity.OK, mask, norms_t, self.calibrate(conf))
         except Exception:
             self.reset()
             return Estimate(t_s, N, Validity.INVALID_INPUT, 0, self._nan_norms, 0.0)
+
+    def calibrate(self, posterior: float) -> float:
+        """The calibrated confidence of a posterior (piecewise linear, as ``numpy.interp``)."""
+        xs, ys = self.tuning.confidence_knots, self.tuning.confidence_values
+        if not xs:
+            return posterior
+        if posterior <= xs[0]:
+            return ys[0]
+        if posterior >= xs[-1]:
+            return ys[-1]
+        j = bisect.bisect_right(xs, posterior) - 1
+        x0, x1, y0, y1 = xs[j], xs[j + 1], ys[j], ys[j + 1]
+        return y0 + (posterior - x0) * (y1 - y0) / (x1 - x0)
 
     def _loc(self, out: int) -> int:
         return N if out == 0 else self.gears[out - 1]
@@ -422,7 +447,9 @@ class BayesEstimator:
             signatures[rows] = (P[:, 1:] >= self.tuning.p_off).astype(np.int64) @ bits
             gear_of = np.concatenate([[N], np.asarray(gears)]).astype(np.int8)
             location[rows] = np.where(lo_arr, N, gear_of[np.asarray(outs)])
-            confidence[rows] = np.where(lo_arr, P[:, 0], np.asarray(confs))
+            raw = np.where(lo_arr, P[:, 0], np.asarray(confs))
+            xs, ys = self.tuning.confidence_knots, self.tuning.confidence_values
+            confidence[rows] = np.interp(raw, xs, ys) if xs else raw
             validity[rows[lo_arr]] = Validity.LOW_SPEED
         self.reset()
         return BatchEstimate(

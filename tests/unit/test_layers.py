@@ -1,4 +1,4 @@
-"""The import rules of the layered design: dependencies point one way (cli -> commands -> service/tools -> canio, core)."""
+"""The import rules of the layered design: dependencies point one way (cli -> commands -> service/tools -> core)."""
 
 import ast
 from pathlib import Path
