@@ -164,6 +164,9 @@ class BayesEstimator:
         if self._stay_pressed <= 0:
             raise ValueError("p_leave_pressed + p_switch * (n_gears - 1) must be < 1")
         self._n_stay = 1.0 - t.p_engage
+        self._p_switch, self._p_on, self._p_off = t.p_switch, t.p_on, t.p_off
+        self._p_leave, self._p_leave_pressed = t.p_leave, t.p_leave_pressed
+        self._reengage = t.reengage_pressed_factor
         self._engage_each = t.p_engage / G
         p_eng_pr = t.p_engage if t.p_engage_pressed < 0 else t.p_engage_pressed
         self._n_stay_pressed = 1.0 - p_eng_pr
@@ -271,7 +274,6 @@ class BayesEstimator:
         """One forward-filter step from the row of likelihoods exp(l - max l) (None: no evidence, e.g. low speed);
         ``fresh``: the clutch switch closed less than clutch_window_s ago; ``pressed``: it reads pressed.
         Returns (output index, confidence)."""
-        t = self.tuning
         p = self._p
         if pressed and not self._was_pressed:
             self._held = self._out  # the gear being left; re-entering it while pressed is unlikely
@@ -280,37 +282,37 @@ class BayesEstimator:
         self._was_pressed = pressed
         pN = p[0]
         sg = 1.0 - pN
-        sw = t.p_switch
+        sw = self._p_switch
         if pressed:
-            base = pN * self._engage_each_pressed
-            n_stay = self._n_stay_pressed
+            base, n_stay = pN * self._engage_each_pressed, self._n_stay_pressed
         else:
-            base = pN * self._engage_each
-            n_stay = self._n_stay
-        if fresh:
-            leave, stay = t.p_leave_pressed, self._stay_pressed
+            base, n_stay = pN * self._engage_each, self._n_stay
+        leave, stay = (self._p_leave_pressed, self._stay_pressed) if fresh else (self._p_leave, self._stay)
+        c = stay - sw
+        add = sg * sw + base
+        if lik is None:
+            post = [pN * n_stay + sg * leave] + [pj * c + add for pj in p[1:]]
         else:
-            leave, stay = t.p_leave, self._stay
-        post = [pN * n_stay + sg * leave]
-        post += [pj * stay + (sg - pj) * sw + base for pj in p[1:]]
+            post = [(pN * n_stay + sg * leave) * lik[0]]
+            post += [(pj * c + add) * x for pj, x in zip(p[1:], lik[1:], strict=False)]
         h = self._held
         if h:
-            post[h] *= t.reengage_pressed_factor
-        if lik is not None:
-            post = [pr * x for pr, x in zip(post, lik, strict=True)]
-        s = sum(post)
-        if not 0 < s < math.inf:
+            post[h] *= self._reengage
+        total = sum(post)
+        if not 0 < total < math.inf:
             post = [1.0] + [0.0] * (len(p) - 1)
-            s = 1.0
-        inv = 1.0 / s
+            total = 1.0
+        inv = 1.0 / total
         p = [x * inv for x in post]
         self._p = p
-        best = p.index(max(p))
-        self._best_run = self._best_run + 1 if best == self._best and p[best] >= t.p_on else 0
+        pmax = max(p)
+        best = p.index(pmax)
+        confident = pmax >= self._p_on
+        self._best_run = self._best_run + 1 if best == self._best and confident else 0
         self._best = best
         out = self._out
-        if out == 0 or p[out] < t.p_off:
-            out = best if p[best] >= t.p_on else 0
+        if out == 0 or p[out] < self._p_off:
+            out = best if confident else 0
             if out and pressed and self._best_run < self._confirm_pressed:
                 out = 0  # while the clutch switch is pressed a new gear must persist (rev-matching sweeps past gears)
             self._out = out

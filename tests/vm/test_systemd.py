@@ -101,7 +101,7 @@ def test_reload_without_output_gap_realtime(systemd_run: VmRun) -> None:
 
 
 def test_stop_is_clean(systemd_run: VmRun) -> None:
-    assert _units(systemd_run, "back_active")["gearcan"], "gearcan.service did not come back after the watchdog restart"
+    assert _units(systemd_run, "back_active")["gearcan"], "gearcan.service was not running before the stop"
     d = _units(systemd_run, "stop")
     _show("stop", d)
     s = d[UNIT]

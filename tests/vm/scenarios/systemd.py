@@ -35,6 +35,7 @@ ETC = Path("/etc/gearcan")
 UNIT_DIR = Path("/etc/systemd/system")
 UNIT = "gearcan.service"
 UNIT1 = "gearcan@vcan1.service"
+UNIT2 = "gearcan@vcan2.service"
 SMOKE = "gearcan-smoke.service"
 ACTIVE_TIMEOUT_S = 420.0
 
@@ -117,7 +118,7 @@ def write_configs() -> None:
 
     src_cfg = REPO / "config" / "vcan.yaml"
     ETC.mkdir(parents=True, exist_ok=True)
-    for name, channel, bump in (("gearcan", "vcan0", 0), ("vcan1", "vcan1", 1)):
+    for name, channel, bump in (("gearcan", "vcan0", 0), ("vcan1", "vcan1", 1), ("vcan2", "vcan2", 2)):
         cfg = yaml.safe_load(src_cfg.read_text())
 
         def opt_path(p: str) -> str:
@@ -238,7 +239,7 @@ def gearcan_units(ctx: Ctx) -> dict[str, Any]:
     if not (OPT / "venv").exists():
         install(ctx)
     res: dict[str, Any] = {}
-    progress = Progress(ctx, (UNIT, UNIT1))
+    progress = Progress(ctx, (UNIT, UNIT1, UNIT2))
     try:
         _gearcan_units(ctx, res)
     except Exception as exc:  # keep what was measured; the tests of the missing parts fail on their own
@@ -252,8 +253,12 @@ def gearcan_units(ctx: Ctx) -> dict[str, Any]:
 
 
 def _gearcan_units(ctx: Ctx, res: dict[str, Any]) -> dict[str, Any]:
-    # 1. start both units side by side; `systemctl start` must block until READY=1
-    sh("systemctl", "start", "--no-block", UNIT1)
+    # 1. three units side by side (one per destructive test, so that nothing waits for a second minutes-long
+    #    start-up under emulation); `systemctl start gearcan` must block until READY=1
+    if not Path("/sys/class/net/vcan2").exists():
+        sh("ip", "link", "add", "dev", "vcan2", "type", "vcan")
+        sh("ip", "link", "set", "up", "vcan2")
+    sh("systemctl", "start", "--no-block", UNIT1, UNIT2)
     t_call = mono_usec()
     try:
         start = sh(
@@ -296,7 +301,8 @@ def _gearcan_units(ctx: Ctx, res: dict[str, Any]) -> dict[str, Any]:
     if start.returncode != 0:
         res["status_text"] = sh("systemctl", "status", UNIT, "--no-pager").stdout[-1500:]
         return res
-    wait_for(lambda: show(UNIT1, "ActiveState").get("ActiveState") in ("active", "failed"), ACTIVE_TIMEOUT_S, 0.5)
+    for u in (UNIT1, UNIT2):
+        wait_for(lambda u=u: show(u, "ActiveState").get("ActiveState") in ("active", "failed"), ACTIVE_TIMEOUT_S, 0.5)
     pid = int(p["MainPID"])
     # 2. systemctl status shows STATUS=; identity and capabilities of the main process
     time.sleep(1.5)
@@ -321,7 +327,7 @@ def _gearcan_units(ctx: Ctx, res: dict[str, Any]) -> dict[str, Any]:
         "running_line": any("gearcan running" in x for x in lines),
         "tail": lines[-5:],
     }
-    res["exposure"] = {UNIT: security(UNIT), UNIT1: security(UNIT1)}
+    res["exposure"] = {UNIT: security(UNIT), UNIT1: security(UNIT1)}  # gearcan@vcan2 is the same template
     res["exposure_offline"] = _offline_security()
     # 4. both instances side by side on vcan0 and vcan1, and the reload without a gap
     with candump(ctx, "sd-reload", "any,3F0:7FE") as dump:
@@ -342,6 +348,7 @@ def _gearcan_units(ctx: Ctx, res: dict[str, Any]) -> dict[str, Any]:
         "max_gap_before_ms": round(max(gaps_s(before), default=float("nan")) * 1000, 1),
         "same_pid": int(show(UNIT, "MainPID")["MainPID"]) == pid,
         "journal_reload": [x for x in journal(UNIT) if "reload" in x.lower()][-3:],
+        "nrestarts": show(UNIT, "NRestarts")["NRestarts"],
     }
     res["instances"] = {
         "vcan0_frames": len(v0),
@@ -351,77 +358,65 @@ def _gearcan_units(ctx: Ctx, res: dict[str, Any]) -> dict[str, Any]:
         "vcan1_state": show(UNIT1, "ActiveState")["ActiveState"],
         "decoded_vcan0": len(decode_output([f for f in frames if f.channel == "vcan0"])),
     }
-    # 5. kill -STOP gearcan (watchdog) and kill -SEGV gearcan@vcan1, together: both must be restarted
-    q = show(UNIT, "WatchdogUSec", "RestartUSec", "NRestarts", "MainPID", "ActiveState")
-    res["before_kill"] = {UNIT: q, UNIT1: show(UNIT1, "MainPID", "ActiveState", "NRestarts")}
-    pid = int(q["MainPID"])
-    pid1 = int(show(UNIT1, "MainPID")["MainPID"])
-    n0, n1 = int(q.get("NRestarts", "0")), int(show(UNIT1, "NRestarts")["NRestarts"])
-    kills = {}
-    if pid > 0:
-        t_stop = mono_usec()
-        os.kill(pid, signal.SIGSTOP)
-        kills["stop"] = t_stop
-    if pid1 > 0:
-        t_segv = mono_usec()
-        os.kill(pid1, signal.SIGSEGV)
-        kills["segv"] = t_segv
+    # 5. kill -STOP gearcan@vcan1 (watchdog) and kill -SEGV gearcan@vcan2, together: both must be restarted
+    q = show(UNIT1, "WatchdogUSec", "RestartUSec", "NRestarts", "MainPID", "ActiveState")
+    q2 = show(UNIT2, "NRestarts", "MainPID", "ActiveState")
+    res["before_kill"] = {UNIT1: q, UNIT2: q2}
+    pid1, pid2 = int(q["MainPID"]), int(q2["MainPID"])
+    n1, n2 = int(q["NRestarts"]), int(q2["NRestarts"])
+    if pid1 <= 0 or pid2 <= 0 or q["ActiveState"] != "active" or q2["ActiveState"] != "active":
+        raise RuntimeError(f"the template instances are not running: {res['before_kill']}")
+    t_stop = mono_usec()
+    os.kill(pid1, signal.SIGSTOP)
+    t_segv = mono_usec()
+    os.kill(pid2, signal.SIGSEGV)
 
     def restarted(unit: str, old_pid: int, n_old: int) -> bool:
         s = show(unit, "MainPID", "NRestarts")
         return int(s.get("NRestarts", "0")) > n_old and int(s.get("MainPID", "0")) not in (0, old_pid)
 
-    ok0 = wait_for(lambda: restarted(UNIT, pid, n0), 120, 0.05)
-    r0 = show(UNIT, "ExecMainStartTimestampMonotonic", "NRestarts", "MainPID")
+    ok2 = wait_for(lambda: restarted(UNIT2, pid2, n2), 60, 0.05)
+    r2 = show(UNIT2, "ExecMainStartTimestampMonotonic", "NRestarts", "MainPID")
+    sh("systemctl", "stop", "--no-block", UNIT2)  # done: leave the CPU to the others
     ok1 = wait_for(lambda: restarted(UNIT1, pid1, n1), 120, 0.05)
     r1 = show(UNIT1, "ExecMainStartTimestampMonotonic", "NRestarts", "MainPID")
-    sh("systemctl", "stop", "--no-block", UNIT1)  # its job is done: leave the CPU to gearcan.service's restart
-    j0, j1 = journal(UNIT), journal(UNIT1)
+    sh("systemctl", "stop", "--no-block", UNIT1)
+    j1, j2 = journal(UNIT1), journal(UNIT2)
+
+    def usec(p: dict[str, str], key: str) -> float | str | None:
+        v = p.get(key, "")
+        return int(v) / 1e6 if v.isdigit() else v
+
     res["watchdog"] = {
-        "restarted": ok0,
-        "watchdog_s": int(q.get("WatchdogUSec", "0")) / 1e6
-        if q.get("WatchdogUSec", "").isdigit()
-        else q.get("WatchdogUSec"),
-        "restart_sec_s": int(q.get("RestartUSec", "0")) / 1e6
-        if q.get("RestartUSec", "").isdigit()
-        else q.get("RestartUSec"),
-        "stop_to_new_exec_s": round((int(r0["ExecMainStartTimestampMonotonic"]) - kills["stop"]) / 1e6, 3)
-        if ok0
-        else None,
-        "nrestarts": int(r0["NRestarts"]) - n0,
-        "journal_watchdog": [x for x in j0 if "atchdog" in x][-3:],
-        "result_watchdog": any("watchdog" in x and "result" in x.lower() for x in j0),
+        "unit": UNIT1,
+        "restarted": ok1,
+        "watchdog_s": usec(q, "WatchdogUSec"),
+        "restart_sec_s": usec(q, "RestartUSec"),
+        "stop_to_new_exec_s": round((int(r1["ExecMainStartTimestampMonotonic"]) - t_stop) / 1e6, 3) if ok1 else None,
+        "nrestarts": int(r1["NRestarts"]) - n1,
+        "journal_watchdog": [x for x in j1 if "atchdog" in x][-3:],
     }
     res["segv"] = {
-        "restarted": ok1,
-        "segv_to_new_exec_s": round((int(r1["ExecMainStartTimestampMonotonic"]) - kills["segv"]) / 1e6, 3)
-        if ok1
-        else None,
-        "nrestarts": int(r1["NRestarts"]) - n1,
-        "journal_segv": [x for x in j1 if "SEGV" in x or "signal" in x.lower() or "dumped" in x][-3:],
+        "unit": UNIT2,
+        "restarted": ok2,
+        "segv_to_new_exec_s": round((int(r2["ExecMainStartTimestampMonotonic"]) - t_segv) / 1e6, 3) if ok2 else None,
+        "nrestarts": int(r2["NRestarts"]) - n2,
+        "journal_segv": [x for x in j2 if "SEGV" in x or "signal" in x.lower() or "dumped" in x][-3:],
     }
-    # 6. wait until both are up again, then `systemctl stop`: a clean exit within 1 s
-    back0 = wait_for(lambda: show(UNIT, "ActiveState")["ActiveState"] == "active", ACTIVE_TIMEOUT_S, 0.25)
-    back1 = None
-    res["back_active"] = {
-        "gearcan": back0,
-        "vcan1": back1,
-        "ready_again_s": _dt(show(UNIT, "ExecMainStartTimestampMonotonic"), "ExecMainStartTimestampMonotonic", None),
-    }
-    time.sleep(1.0)
-    stops = {}
-    for unit in (UNIT,):
-        t = time.monotonic()
-        rc = sh("systemctl", "stop", unit, timeout_s=60).returncode
-        dt = time.monotonic() - t
-        s = show(unit, "Result", "ExecMainCode", "ExecMainStatus", "ActiveState")
-        stops[unit] = {
+    # 6. `systemctl stop gearcan`, running since step 1: a clean exit within 1 s
+    res["back_active"] = {"gearcan": show(UNIT, "ActiveState")["ActiveState"] == "active"}
+    t = time.monotonic()
+    rc = sh("systemctl", "stop", UNIT, timeout_s=60).returncode
+    dt = time.monotonic() - t
+    s = show(UNIT, "Result", "ExecMainCode", "ExecMainStatus", "ActiveState", "NRestarts")
+    res["stop"] = {
+        UNIT: {
             "rc": rc,
             "stop_s": round(dt, 3),
             **s,
-            "sigkill": any("SIGKILL" in x or "Killing" in x for x in journal(unit)[-10:]),
+            "sigkill": any("SIGKILL" in x or "Killing" in x for x in journal(UNIT)[-10:]),
         }
-    res["stop"] = stops
+    }
     return res
 
 
