@@ -49,8 +49,8 @@ def _loc_axis(ax: Any, gears: tuple[int, ...]) -> None:
 
 def _thresholds(estimator: Any) -> tuple[float | None, float | None, float | None]:
     tuning = getattr(estimator, "tuning", None)
-    lo = getattr(tuning, "eps_low_rad_s", None)
-    hi = getattr(tuning, "eps_high_rad_s", None)
+    lo = getattr(tuning, "eps_low", None)
+    hi = getattr(tuning, "eps_high", None)
     td = getattr(tuning, "t_delay_s", None)
     return lo, hi, td
 
@@ -123,7 +123,7 @@ def fig7(
         ax.axhline(lo, color="g", ls="--", lw=1.0, label=f"eps_low = {lo:g}")
     if hi is not None:
         ax.axhline(hi, color="r", ls="--", lw=1.0, label=f"eps_high = {hi:g}")
-    ax.set_ylabel("residual norm [rad/s]")
+    ax.set_ylabel("relative residual norm")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(loc="upper right", fontsize=7, ncol=2)
     ax.set_title(f"{run.maneuver}: {title}")

@@ -39,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="append",
         default=[],
         metavar="METHOD.KEY=VALUE",
-        help="override one tuning value of a method, e.g. paper.eps_low_rad_s=2.0 (repeatable; YAML values)",
+        help="override one tuning value of a method, e.g. paper.eps_low=0.08 (repeatable; YAML values)",
     )
     parser.add_argument(
         "--worst", type=int, default=0, metavar="N", help="print the N slowest (missed first) engagements per method"

@@ -237,7 +237,7 @@ def write_timeline_csv(path: Path, timeline: Timeline, ticks: TickInputs, ref: R
         ("signatures", sig_col),
     ]
     for j, g in enumerate(gears):
-        cols.append((f"r_{location_name(g)}_rad_s", _fmt_col(timeline.residual_norms[:, j], "%.4g")))
+        cols.append((f"r_{location_name(g)}", _fmt_col(timeline.residual_norms[:, j], "%.4g")))
     cols.append(("omega_e_rad_s", _fmt_col(ticks.omega_e_rad_s, "%.4f")))
     cols.append(("omega_w_rad_s", _fmt_col(ticks.omega_w_rad_s, "%.4f")))
     cols.append(("T_e_Nm", _fmt_col(ticks.T_e_Nm, "%.2f")))
@@ -374,8 +374,6 @@ def thresholds(estimator: Estimator) -> list[tuple[str, float]]:
     names = (
         ("eps_low", "eps low"),
         ("eps_high", "eps high"),
-        ("eps_low_rad_s", "eps low"),
-        ("eps_high_rad_s", "eps high"),
         ("window_log", "window"),
     )
     for attr, label in names:

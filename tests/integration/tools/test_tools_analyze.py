@@ -67,7 +67,7 @@ def test_subaru_targets_with_calibrated_vehicle(subaru_log: Path, tmp_path: Path
     assert [e["gear"] for e in upshifts] == ["2", "3", "4", "5", "6"]
     assert all(e["delay_ms"] is not None and e["delay_ms"] <= 250 for e in upshifts)
     header = (out / "timeline.csv").read_text().splitlines()[0].split(",")
-    for col in ("t_s", "gear", "status", "confidence", "signatures", "r_1_rad_s", "omega_e_rad_s", "reference_gear"):
+    for col in ("t_s", "gear", "status", "confidence", "signatures", "r_1", "omega_e_rad_s", "reference_gear"):
         assert col in header
     assert (out / "summary.md").read_text().startswith("# gearcan analyze")
     assert (out / "plot.png").stat().st_size > 10_000

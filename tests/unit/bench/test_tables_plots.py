@@ -40,7 +40,7 @@ def test_plots_write_pngs(tmp_path):
     run.truth.v_mps = np.full(run.truth.t_s.shape, 9.0)
     inp = runner.inputs_from_run(run, VEHICLE)
     est = FollowRatio().run(inp)
-    estimator = SimpleNamespace(tuning=SimpleNamespace(eps_low_rad_s=1.0, eps_high_rad_s=3.0, t_delay_s=0.036))
+    estimator = SimpleNamespace(tuning=SimpleNamespace(eps_low=0.1, eps_high=0.2, t_delay_s=0.036))
     p6 = plots.fig6(tmp_path / "f6.png", run, inp, {"fake": est}, VEHICLE)
     p7 = plots.fig7(tmp_path / "f7.png", run, est, estimator, plots.transition_window(run, 2))
     for p in (p6, p7):
@@ -53,8 +53,8 @@ def test_tuning_overrides_parse_yaml_values_and_nest():
     from gearcan.commands.bench import _tuning
     from gearcan.errors import ConfigError
 
-    t = _tuning(["paper.eps_low_rad_s=2", "paper.poles_rad_s=[-10, -20]", "paper.limits.max_gap_s=0.05"], ["paper"])
-    assert t == {"paper": {"eps_low_rad_s": 2, "poles_rad_s": [-10, -20], "limits": {"max_gap_s": 0.05}}}
+    t = _tuning(["paper.eps_low=2", "paper.poles_rad_s=[-10, -20]", "paper.limits.max_gap_s=0.05"], ["paper"])
+    assert t == {"paper": {"eps_low": 2, "poles_rad_s": [-10, -20], "limits": {"max_gap_s": 0.05}}}
     with pytest.raises(ConfigError):
         _tuning(["ratio.window_log=0.1"], ["paper"])
     with pytest.raises(ConfigError):
