@@ -76,7 +76,8 @@ def test_watchdog_restarts_a_stopped_daemon(systemd_run: VmRun) -> None:
     _show("watchdog", d)
     assert d["restarted"] and d["nrestarts"] == 1
     assert d["journal_watchdog"], "no watchdog line in the journal"
-    assert d["stop_to_new_exec_s"] <= d["watchdog_s"] + d["restart_sec_s"] + 0.5
+    # the last ping was at most WatchdogSec/2 before the STOP; + the SIGABRT'd process's exit (s under emulation)
+    assert d["stop_to_new_exec_s"] <= d["watchdog_s"] + d["restart_sec_s"] + 1.0
 
 
 def test_segv_is_restarted(systemd_run: VmRun) -> None:

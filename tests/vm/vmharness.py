@@ -237,7 +237,7 @@ class VmRun:
         Natively they always are. Under software emulation a gateway tick costs 20-40 times its native ~0.1 ms of
         CPU (3.7 ms of the 12 ms period measured here), and on a loaded host more; its timer and scheduling jitter
         is tens of ms. Beyond ``GEARCAN_VM_RT_TICK_MS`` (default 1.0 ms; or a 1M-iteration Python loop slower than
-        ``GEARCAN_VM_RT_LOOP_S``, default 1.0 s, where no tick was measured; native: ~0.14 ms and ~0.2 s) a
+        ``GEARCAN_VM_RT_LOOP_S``, default 0.4 s, where no tick was measured; native: ~0.14 ms and ~0.2 s) a
         missed bound says more about the emulator than about gearcan, so those tests skip and say so.
         ``GEARCAN_VM_REALTIME=1`` asserts them anyway, ``=0`` never.
         """
@@ -252,7 +252,7 @@ class VmRun:
             limit = float(os.environ.get("GEARCAN_VM_RT_TICK_MS", "1.0"))
             what, ok = f"one gateway tick costs {tick:.2f} ms of CPU in this VM (limit {limit} ms)", tick <= limit
         elif loop is not None:
-            limit = float(os.environ.get("GEARCAN_VM_RT_LOOP_S", "1.0"))
+            limit = float(os.environ.get("GEARCAN_VM_RT_LOOP_S", "0.4"))
             what, ok = f"a 1M-step Python loop takes {loop:.2f} s in this VM (limit {limit} s)", loop <= limit
         else:
             what, ok = "the VM's speed was not measured", False

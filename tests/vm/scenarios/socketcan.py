@@ -530,7 +530,10 @@ def tick_cost(ctx: Ctx) -> dict[str, Any]:
 
     log, _ = recording(ctx)
     pipeline = build_gateway(load_service_config(write_config(ctx, "speed"))).pipeline
-    msgs = list(can.LogReader(str(log)))[:1500]
+    msgs = [
+        can.Message(timestamp=f.t_s, arbitration_id=f.can_id, data=f.data, is_extended_id=f.can_id > 0x7FF)
+        for f in parse_candump(log)[:1500]
+    ]
     t_tick, i, n = msgs[0].timestamp, 0, 0
     t = time.perf_counter()
     while i < len(msgs):

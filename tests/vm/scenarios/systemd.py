@@ -49,6 +49,18 @@ def show(unit: str, *props: str) -> dict[str, str]:
     return dict(line.split("=", 1) for line in out.splitlines() if "=" in line)
 
 
+def timespan_s(text: str) -> float | None:
+    """systemd's time span as ``systemctl show`` prints it ("3s", "500ms", "1min 30s", "infinity") in seconds."""
+    units = {"us": 1e-6, "ms": 1e-3, "s": 1.0, "min": 60.0, "h": 3600.0}
+    total, found = 0.0, False
+    for num, unit in re.findall(r"([0-9.]+)\s*(us|ms|min|s|h)\b", text):
+        total += float(num) * units[unit]
+        found = True
+    if text.isdigit():
+        return int(text) / 1e6
+    return total if found else None
+
+
 def mono_usec() -> int:
     return time.clock_gettime_ns(time.CLOCK_MONOTONIC) // 1000
 
@@ -163,6 +175,9 @@ def install(ctx: Ctx) -> dict[str, Any]:
     sh(str(venv / "bin" / "python"), "-m", "compileall", "-q", str(OPT / "src" / "gearcan"), timeout_s=300)
     write_configs()
     env = f"Environment=LD_LIBRARY_PATH={OPT / 'python' / 'lib'}\n"
+    # gearcan.service (reload, stop) only: SIGHUP rebuilds the estimator on the main loop, ~5 s under emulation
+    # without a watchdog ping; the template instances keep the unit's WatchdogSec for the watchdog test
+    extra = {UNIT: "WatchdogSec=30\n", "gearcan@.service": ""}
     for unit, cfg in ((UNIT, "gearcan"), ("gearcan@.service", "%i")):
         shutil.copy(REPO / "systemd" / unit, UNIT_DIR / unit)
         d = UNIT_DIR / f"{unit}.d"
@@ -173,7 +188,7 @@ def install(ctx: Ctx) -> dict[str, Any]:
             "# kernel workers that serve its own reads (netfs), and start-up then takes > 10 min\n"
             "[Service]\nExecStartPre=\nExecStart=\n"
             f"ExecStart={launcher} run --config {ETC}/{cfg}.yaml\n{env}TimeoutStartSec=600\n"
-            "CPUSchedulingPolicy=other\n"
+            "CPUSchedulingPolicy=other\n" + extra[unit]
         )
     # the smoke unit: gearcan.service's hardening with a tiny notify script
     smoke = (REPO / "systemd" / UNIT).read_text()
@@ -381,11 +396,9 @@ def _gearcan_units(ctx: Ctx, res: dict[str, Any]) -> dict[str, Any]:
     ok1 = wait_for(lambda: restarted(UNIT1, pid1, n1), 120, 0.05)
     r1 = show(UNIT1, "ExecMainStartTimestampMonotonic", "NRestarts", "MainPID")
     sh("systemctl", "stop", "--no-block", UNIT1)
-    j1, j2 = journal(UNIT1), journal(UNIT2)
 
-    def usec(p: dict[str, str], key: str) -> float | str | None:
-        v = p.get(key, "")
-        return int(v) / 1e6 if v.isdigit() else v
+    def usec(p: dict[str, str], key: str) -> float | None:
+        return timespan_s(p.get(key, ""))
 
     res["watchdog"] = {
         "unit": UNIT1,
@@ -394,14 +407,12 @@ def _gearcan_units(ctx: Ctx, res: dict[str, Any]) -> dict[str, Any]:
         "restart_sec_s": usec(q, "RestartUSec"),
         "stop_to_new_exec_s": round((int(r1["ExecMainStartTimestampMonotonic"]) - t_stop) / 1e6, 3) if ok1 else None,
         "nrestarts": int(r1["NRestarts"]) - n1,
-        "journal_watchdog": [x for x in j1 if "atchdog" in x][-3:],
     }
     res["segv"] = {
         "unit": UNIT2,
         "restarted": ok2,
         "segv_to_new_exec_s": round((int(r2["ExecMainStartTimestampMonotonic"]) - t_segv) / 1e6, 3) if ok2 else None,
         "nrestarts": int(r2["NRestarts"]) - n2,
-        "journal_segv": [x for x in j2 if "SEGV" in x or "signal" in x.lower() or "dumped" in x][-3:],
     }
     # 6. `systemctl stop gearcan`, running since step 1: a clean exit within 1 s
     res["back_active"] = {"gearcan": show(UNIT, "ActiveState")["ActiveState"] == "active"}
@@ -417,6 +428,10 @@ def _gearcan_units(ctx: Ctx, res: dict[str, Any]) -> dict[str, Any]:
             "sigkill": any("SIGKILL" in x or "Killing" in x for x in journal(UNIT)[-10:]),
         }
     }
+    wait_for(lambda: show(UNIT1, "ActiveState")["ActiveState"] == "inactive", 30, 0.5)
+    time.sleep(1.0)  # journald, starved under emulation, writes the kill lines late
+    res["watchdog"]["journal_watchdog"] = [x for x in journal(UNIT1) if "atchdog" in x][-3:]
+    res["segv"]["journal_segv"] = [x for x in journal(UNIT2) if "SEGV" in x or "status=11" in x][-3:]
     return res
 
 
