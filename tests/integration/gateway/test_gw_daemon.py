@@ -271,7 +271,7 @@ def test_sighup_reload_switches_tuning_without_an_output_gap(tmp_path, paper_lau
         old = h.daemon.pipeline.estimator
         player = h.play(part)
         time.sleep(1.0)
-        write_config(tmp_path, h.channel, estimator={"tuning": {"t_delay_s": 0.048}})
+        write_config(tmp_path, h.channel, estimator={"tuning": {"p_on": 0.98}})
         h.daemon.flags.reload = True  # what the SIGHUP handler sets
         assert h.wait_for(lambda: h.daemon.stats.reloads_ok == 1, 2)
         assert h.wait_for(lambda: h.daemon.pipeline.estimator is not old, 3), "new estimator never took over"
@@ -282,7 +282,7 @@ def test_sighup_reload_switches_tuning_without_an_output_gap(tmp_path, paper_lau
         assert h.wait_for(lambda: h.daemon.stats.reloads_failed == 1, 2)
         player.join(10)
     frames = h.capture.snapshot()
-    assert new_est.tuning.t_delay_s == pytest.approx(0.048)
+    assert new_est.tuning.p_on == pytest.approx(0.98)
     # no gap: a frame for every tick, before, during and after both reloads
     st = h.daemon.stats
     assert len(frames) == st.tx_ok == h.daemon.pipeline.stats.ticks - st.ticks_missed
