@@ -27,6 +27,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import can
 
@@ -129,6 +130,8 @@ class Daemon:
         self._fatal_seen = 0
         self._last_bus_off = -math.inf
         self._last_rx_ok = -math.inf
+        self._reload_thread: threading.Thread | None = None
+        self._reload_result: Any = None
         self._last_status = -math.inf
         self._last_stats = self.clock()
         self._last_bad_log = self.clock()
@@ -157,7 +160,7 @@ class Daemon:
             return False
         try:
             notifier = can.Notifier(bus, [self.listener], timeout=NOTIFIER_TIMEOUT_S)
-        except Exception as exc:
+        except Exception as exc:  # a reload must never take the service down
             log.warning("cannot start the CAN reader: %s", exc)
             bus.shutdown()
             return False
@@ -350,14 +353,19 @@ class Daemon:
             self.bus_state = "ok"
 
     def _housekeeping(self, now: float) -> None:
-        if self.bus is not None and self.bus_state != "ok" and self._last_rx_ok > self._last_bus_off:
+        # back to ok only once a frame has arrived after the last fault (bus-off frame or receive error)
+        last_fault = max(self._last_bus_off, self.listener.last_error_t)
+        if self.bus is not None and self.bus_state != "ok" and self._last_rx_ok > last_fault:
             if self.bus_state in ("down", "bus-off") or self.bus_state.startswith("rx error"):
                 if now - self.listener.last_error_t > 2 * NOTIFIER_TIMEOUT_S:
                     self.bus_state = "ok"
         self._check_bus(now)
-        if self.flags.reload:
+        if self.flags.reload and self._reload_thread is None:
             self.flags.reload = False
-            self.reload(now)
+            self.start_reload()
+        if self._reload_thread is not None and not self._reload_thread.is_alive():
+            self._reload_thread = None
+            self.finish_reload(now)
         if now - self._last_status >= self.cfg.runtime.status_interval_s:
             self._last_status = now
             self._update_rates(now)
@@ -432,20 +440,38 @@ class Daemon:
             self._bad_logged = list(counts)
 
     # --- reload -------------------------------------------------------------------------------------------------
-    def reload(self, now: float) -> bool:
-        """SIGHUP: re-read the config; apply estimator method/tuning and logging; the rest needs a restart."""
+    def start_reload(self) -> None:
+        """SIGHUP: re-read the config and build the new estimator in a thread, so that the 12 ms loop keeps its
+        cadence (building the observers takes tens of ms); ``finish_reload`` applies it on the main loop."""
         self.sd.reloading()
-        ok = False
+        self._reload_result = None
+        self._reload_thread = threading.Thread(target=self._prepare_reload, name="gearcan-reload", daemon=True)
+        self._reload_thread.start()
+
+    def _prepare_reload(self) -> None:
         try:
             if self.config_path is None:
                 raise GearcanError("no config file to reload")
             new = load_service_config(self.config_path)
+            est = build_estimator(new, self.gw.vehicle, self.period_s)
+            self._reload_result = (new, est)
+        except GearcanError as exc:
+            self._reload_result = exc
+        except Exception as exc:  # a reload must never take the service down
+            self._reload_result = GearcanError(f"{type(exc).__name__}: {exc}")
+
+    def finish_reload(self, now: float) -> bool:
+        """Apply the prepared reload: estimator method/tuning and logging; the rest needs a restart."""
+        result = self._reload_result
+        self._reload_result = None
+        ok = False
+        if isinstance(result, tuple):
+            new, est = result
             ignored = [
                 name
                 for name in ("bus", "dbc_files", "user_signals", "vehicle", "signals", "output", "runtime")
                 if getattr(new, name) != getattr(self.cfg, name)
             ]
-            est = build_estimator(new, self.gw.vehicle, self.period_s)
             self.pipeline.reload(est, now)
             set_level(new.logging.level)
             self.cfg = replace(self.cfg, estimator=new.estimator, logging=new.logging)
@@ -454,8 +480,8 @@ class Daemon:
             log.info("reload: estimator %s with the new tuning (shadow until valid)", est.name)
             self.stats.reloads_ok += 1
             ok = True
-        except GearcanError as exc:
+        else:
             self.stats.reloads_failed += 1
-            log.error("reload failed, keeping the running config: %s", exc)
+            log.error("reload failed, keeping the running config: %s", result)
         self.sd.ready(self.status_text(now) + ("" if ok else "; last reload FAILED"))
         return ok

@@ -24,11 +24,28 @@ VM_TIMEOUT_S = {"socketcan": 720.0, "systemd": 720.0}
 _runs: dict[str, VmRun] = {}
 
 
+HERE = Path(__file__).resolve().parent
+
+
+def _mine(item: pytest.Item) -> bool:
+    return HERE in Path(str(item.fspath)).resolve().parents
+
+
+def pytest_itemcollected(item: pytest.Item) -> None:
+    """Every test here is ``vm`` (before ``-m`` selects) and may wait for a boot in its setup."""
+    if _mine(item):
+        item.add_marker(pytest.mark.vm)
+        item.add_marker(pytest.mark.timeout(1800))
+
+
+@pytest.hookimpl(trylast=True)  # after -m has deselected: nothing to decide when the tier is not selected
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    here = Path(__file__).resolve().parent
-    for item in items:
-        if here in Path(str(item.fspath)).resolve().parents:
-            item.add_marker(pytest.mark.vm)
+    mine = [item for item in items if _mine(item)]
+    required = os.environ.get("GEARCAN_VM_REQUIRED") == "1"  # then the session fixture fails with the reason
+    reason = vmharness.quick_unavailable_reason() if mine and not required else None
+    for item in mine:
+        if reason:  # a skip mark folds into one summary line per file
+            item.add_marker(pytest.mark.skip(reason=f"VM tier cannot run here: {reason}"))
 
 
 def _run(mode: str, tmp_path_factory: pytest.TempPathFactory) -> VmRun:

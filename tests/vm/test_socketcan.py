@@ -13,8 +13,6 @@ import json
 import pytest
 from vmharness import VmRun
 
-pytestmark = [pytest.mark.vm, pytest.mark.timeout(1800)]
-
 PERIOD_MS = 12.0
 
 

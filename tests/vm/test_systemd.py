@@ -12,8 +12,6 @@ import json
 import pytest
 from vmharness import VmRun
 
-pytestmark = [pytest.mark.vm, pytest.mark.timeout(1800)]
-
 PERIOD_MS = 12.0
 DYNAMIC_UID_MIN, DYNAMIC_UID_MAX = 61184, 65519
 UNIT, UNIT1 = "gearcan.service", "gearcan@vcan1.service"

@@ -160,6 +160,20 @@ def select_backend(mode: str) -> Backend:
     return Backend("vm", f"no native vcan ({native_problem}): qemu VM")
 
 
+def quick_unavailable_reason() -> str | None:
+    """At collection time, without installing anything: why the tier surely cannot run here, or None."""
+    if os.environ.get("GEARCAN_VM", "").strip().lower() == "off":
+        return "GEARCAN_VM=off"
+    problem = native_vcan_problem()
+    if problem is None:
+        return None
+    missing = missing_packages(VM_NEEDS)
+    if not missing or (shutil.which("apt-get") and os.geteuid() == 0):
+        return None  # the VM is there, or the session fixture installs it
+    why = "no apt-get" if not shutil.which("apt-get") else "not root"
+    return f"no native vcan ({problem}) and no VM: missing {' '.join(missing)}, cannot install ({why})"
+
+
 @dataclass
 class RunInfo:
     backend: Backend
