@@ -160,7 +160,7 @@ class Daemon:
             return False
         try:
             notifier = can.Notifier(bus, [self.listener], timeout=NOTIFIER_TIMEOUT_S)
-        except Exception as exc:  # a reload must never take the service down
+        except Exception as exc:  # any failure to start the reader: retry with backoff
             log.warning("cannot start the CAN reader: %s", exc)
             bus.shutdown()
             return False

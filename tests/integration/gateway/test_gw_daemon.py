@@ -104,7 +104,9 @@ def running(tmp_path: Path, scale: float = SCALE, bus_factory=None, **changes: A
     finally:
         daemon.flags.stop.set()
         th.join(2)
-        time.sleep(0.1)  # the last frames reach the capture
+        deadline = time.monotonic() + 2.0  # the last frames reach the capture (later when the machine is loaded)
+        while len(capture.snapshot()) < daemon.stats.tx_ok and time.monotonic() < deadline:
+            time.sleep(0.02)
         notifier.stop()
         cap_bus.shutdown()
         ecu.shutdown()
