@@ -398,14 +398,10 @@ class BayesEstimator:
         location = np.zeros(n, dtype=np.int8)
         confidence = np.zeros(n)
         signatures = np.zeros(n, dtype=np.int64)
-        ia = np.flatnonzero(g.accepted)
-        starts = np.flatnonzero(g.segment_start[ia])
-        bounds = np.append(starts, ia.size)
         W = self.warmup_samples
         gears = self.gears
         bits = np.array([1 << j for j in range(G)], dtype=np.int64)
-        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-            seg = ia[a:b]
+        for seg in g.segments():
             te = np.where(np.isfinite(Te[seg]), Te[seg], 0.0)
             scale = np.maximum(we[seg], self.tuning.omega_ref_rad_s)
             norms[seg] = self.bank.run_segment(te, we[seg], ww[seg])

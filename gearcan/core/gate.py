@@ -86,6 +86,12 @@ class GateResult:
     segment_start: npt.NDArray[np.bool_]
     low_speed: npt.NDArray[np.bool_]
 
+    def segments(self) -> list[npt.NDArray[np.intp]]:
+        """The row indices of each segment (accepted samples between restarts), in order."""
+        ia = np.flatnonzero(self.accepted)
+        starts = np.flatnonzero(self.segment_start[ia])
+        return [ia[a:b] for a, b in zip(starts, np.append(starts[1:], ia.size), strict=True)]
+
 
 def gate_batch(
     limits: GateLimits,

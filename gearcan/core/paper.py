@@ -115,13 +115,9 @@ class PaperObserver:
         g = gate_batch(self.tuning.limits, self.requires_torque, t, we, ww, Te)
         validity = g.validity.copy()
         norms = np.full((n, G), np.nan)
-        ia = np.flatnonzero(g.accepted)
-        starts = np.flatnonzero(g.segment_start[ia])
-        bounds = np.append(starts, ia.size)
         dec_rows: list[np.ndarray] = []
         W = self.warmup_samples
-        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-            seg = ia[a:b]
+        for seg in g.segments():
             norms[seg] = self.bank.run_segment(Te[seg], we[seg], ww[seg])
             norms[seg] /= np.maximum(we[seg], self.tuning.omega_ref_rad_s)[:, None]
             validity[seg[:W]] = Validity.INITIALISING

@@ -122,13 +122,10 @@ class RatioEstimator:
         g = gate_batch(self.tuning.limits, False, t, we, ww, inputs.T_e_Nm)
         validity = g.validity.copy()
         ia = np.flatnonzero(g.accepted)
-        starts = np.flatnonzero(g.segment_start[ia])
-        bounds = np.append(starts, ia.size)
         wef = np.full(n, np.nan)
         wwf = np.full(n, np.nan)
         a = self.a
-        for s0, s1 in zip(bounds[:-1], bounds[1:], strict=True):
-            seg = ia[s0:s1]
+        for seg in g.segments():
             for src, dst in ((we, wef), (ww, wwf)):
                 x = src[seg]
                 # y[k] = a y[k-1] + (1-a) x[k], y[-1] = x[0]
