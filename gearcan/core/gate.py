@@ -89,8 +89,8 @@ class GateResult:
     def segments(self) -> list[npt.NDArray[np.intp]]:
         """The row indices of each segment (accepted samples between restarts), in order."""
         ia = np.flatnonzero(self.accepted)
-        starts = np.flatnonzero(self.segment_start[ia])
-        return [ia[a:b] for a, b in zip(starts, np.append(starts[1:], ia.size), strict=True)]
+        bounds = np.append(np.flatnonzero(self.segment_start[ia]), ia.size)
+        return [ia[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
 
 def gate_batch(

@@ -103,3 +103,11 @@ def test_batch_on_garbage(vehicle, method):
     vals = rng.choice([np.nan, np.inf, -1.0, 1e9, 100.0, 0.0], size=(3, n))
     b = make_estimator(method, vehicle).run(Inputs(np.arange(n) * 0.012, vals[0], vals[1], vals[2]))
     assert np.all(b.location[~b.valid] == N)
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_batch_with_no_valid_sample_at_all(vehicle, method):
+    n = 50
+    nan = np.full(n, np.nan)
+    b = make_estimator(method, vehicle).run(Inputs(np.arange(n) * 0.012, nan, nan, nan))
+    assert (b.location == N).all() and not b.valid.any()
