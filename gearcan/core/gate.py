@@ -28,7 +28,7 @@ class GateLimits:
     max_abs_torque_Nm: float = 3000.0
     min_engine_speed_rad_s: float = 50.0  # ~480 rpm: below it the engine is stalling, no gear can be locked
     min_wheel_speed_rad_s: float = 1.5  # ~1.6 km/h at r = 0.3 m: below it every gear fits
-    max_gap_s: float = 0.030  # restart after 2 missed 12 ms samples
+    max_gap_s: float = 0.100  # restart after a gap longer than 8 samples; shorter outages are bridged
     signed_wheel_speed: bool = False
 
 

@@ -8,8 +8,9 @@ Per tick t: each input holds its latest value and age a = t - t_rx. An input is 
 never received). Status (output ``Status`` signal):
 
 - a required input timed out -> ``INPUT_TIMEOUT`` (``FAULT`` when its frames keep arriving but are bad;
-  ``INITIALISING`` while t - t_start <= timeout and it was never received); no estimate, counter frozen,
-  the estimator is reset before the next estimate;
+  ``INITIALISING`` while t - t_start <= timeout and it was never received); no estimate, counter frozen; the
+  estimator is not stepped, and restarts by itself when the gap exceeds its ``max_gap_s`` (100 ms), so a short
+  outage (two lost frames) does not throw away what it knows;
 - otherwise the estimator steps on (t, held values): validity OK/LOW_SPEED -> ``VALID`` (``DEGRADED`` when an
   optional clutch / direction / reverse-light input is timed out); INITIALISING -> ``INITIALISING``; anything
   else, or an exception in the estimator -> ``FAULT``.
@@ -170,7 +171,6 @@ class Pipeline:
         inputs = (math.nan, math.nan, math.nan, math.nan, math.nan)
         stale_required = [i for i in self._required if mask >> i & 1]
         if stale_required:
-            self._reset_pending = True
             status = Status.INPUT_TIMEOUT
             if all(self.t_rx[i] == -math.inf and t_s - self.t_start_s <= self._timeout[i] for i in stale_required):
                 status = Status.INITIALISING
