@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.signal import lfilter, place_poles
 
-from .model import augmented, discretise
+from .model import augmented, discretise, neutral_dynamics
 from .types import FloatArray
 from .vehicle import Vehicle
 
@@ -162,9 +162,9 @@ class NeutralResidual:
     """
 
     def __init__(self, vehicle: Vehicle, period_s: float, poles_rad_s: tuple[float, float] = (-15.0, -20.0)) -> None:
-        je, be = vehicle.j_e_kgm2, vehicle.b_e_Nms_rad
-        A = np.array([[-be / je, -1.0 / je], [0.0, 0.0]])
-        B = np.array([[1.0 / je], [0.0]])
+        a, b = neutral_dynamics(vehicle)  # eq. (5): d(omega_e)/dt = a omega_e + b (T_e - d)
+        A = np.array([[a, -b], [0.0, 0.0]])
+        B = np.array([[b], [0.0]])
         C = np.array([[1.0, 0.0]])
         Ad, Bd = discretise(A, B, period_s)
         L = place_poles(Ad.T, C.T, np.exp(np.asarray(poles_rad_s) * period_s)).gain_matrix.T

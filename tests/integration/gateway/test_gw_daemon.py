@@ -27,7 +27,7 @@ from gearcan.canio.bus import open_bus
 from gearcan.canio.decoder import BadInput
 from gearcan.canio.encoder import gear_code
 from gearcan.canio.signalmap import ENGINE_SPEED, WHEEL_SPEED
-from gearcan.config.service import BusConfig, load_service_config
+from gearcan.config.service import INPUT_NAMES, BusConfig, load_service_config
 from gearcan.core.types import Inputs
 from gearcan.service.build import build_estimator, build_gateway
 from gearcan.service.daemon import Daemon
@@ -37,16 +37,7 @@ from gearcan.service.signals import SignalFlags
 from gearcan.sim import simulate
 
 SCALE = 2.0
-INPUTS = (
-    "engine_speed",
-    "wheel_speed",
-    "engine_torque",
-    "clutch",
-    "brake",
-    "wheel_direction",
-    "reverse_light",
-    "reference_gear",
-)
+INPUTS = INPUT_NAMES
 
 
 @pytest.fixture(scope="module")
