@@ -49,9 +49,12 @@ class _Rx(threading.Thread):
 
 
 def _errors_ms(sent: list[can.Message], got: list[can.Message], speed: float) -> np.ndarray:
-    log_t = np.array([m.timestamp for m in sent]) - sent[0].timestamp
-    rx_t = np.array([m.timestamp for m in got]) - got[0].timestamp
-    return np.abs(rx_t - log_t / speed) * 1e3
+    """Receive times against the recorded schedule, after removing the constant offset between the two clocks (the
+    median; aligning on the first frame alone would turn one late first frame into an error of every frame)."""
+    log_t = np.array([m.timestamp for m in sent]) / speed
+    rx_t = np.array([m.timestamp for m in got])
+    d = rx_t - log_t
+    return np.abs(d - np.median(d)) * 1e3
 
 
 def test_replay_timing_error_under_1ms_median(tmp_path: Path) -> None:
