@@ -126,6 +126,7 @@ class Daemon:
         self._backoff_s = self.cfg.runtime.reconnect_min_s
         self._next_reconnect = 0.0
         self._send_fail_since: float | None = None
+        self._tx_fault_state = False
         self._handled_errors = 0
         self._fatal_seen = 0
         self._last_bus_off = -math.inf
@@ -166,6 +167,7 @@ class Daemon:
             return False
         self.bus, self.notifier = bus, notifier
         self.bus_state = "ok"
+        self._tx_fault_state = False
         self._handled_errors = self.listener.errors
         self._fatal_seen = self.listener.fatal_errors
         self._send_fail_since = None
@@ -237,6 +239,12 @@ class Daemon:
                 self.stats.tx_enobufs += 1
             else:
                 self.stats.tx_errors += 1
+            if code == errno.ENETDOWN:  # the link is down: say so now, not only when the reader notices
+                self.bus_state = "down"
+                self._tx_fault_state = True
+            elif code != errno.ENOBUFS and self.bus_state == "ok":
+                self.bus_state = f"tx error ({exc})"
+                self._tx_fault_state = True
             if self._send_fail_since is None:
                 self._send_fail_since = now
                 log.warning("CAN send failed: %s", exc)
@@ -244,6 +252,10 @@ class Daemon:
                 self._reconnect_later(f"send errno {code}", now)
             return
         self.stats.tx_ok += 1
+        if self._tx_fault_state:  # a state the sender set is cleared by the sender; reader faults clear on rx
+            self._tx_fault_state = False
+            if self.bus_state == "down" or self.bus_state.startswith("tx error"):
+                self.bus_state = "ok"
         if self._send_fail_since is not None:
             log.info("CAN send works again")
         self._send_fail_since = None
@@ -355,7 +367,8 @@ class Daemon:
     def _housekeeping(self, now: float) -> None:
         # back to ok only once a frame has arrived after the last fault (bus-off frame or receive error)
         last_fault = max(self._last_bus_off, self.listener.last_error_t)
-        if self.bus is not None and self.bus_state != "ok" and self._last_rx_ok > last_fault:
+        rx_fault = self.bus_state != "ok" and not self._tx_fault_state
+        if self.bus is not None and rx_fault and self._last_rx_ok > last_fault:
             if self.bus_state in ("down", "bus-off") or self.bus_state.startswith("rx error"):
                 if now - self.listener.last_error_t > 2 * NOTIFIER_TIMEOUT_S:
                     self.bus_state = "ok"

@@ -350,6 +350,11 @@ def test_bus_faults_keep_the_service_up_and_it_reconnects(tmp_path, paper_launch
         bus0.rx_errno = None
         assert h.wait_for(lambda: h.daemon.bus_state == "ok", 3)
         assert h.daemon.stats.reconnects == 0
+        # down seen only by the sender (vcan: recv just goes quiet): the status says so at once
+        bus0.tx_errno = errno.ENETDOWN
+        assert h.wait_for(lambda: h.daemon.bus_state == "down", 0.5)
+        bus0.tx_errno = None
+        assert h.wait_for(lambda: h.daemon.bus_state == "ok", 3)
         # bus-off reported by an error frame; cleared by the restart (error frame) or once frames arrive again
         h.ecu.send(can.Message(is_error_frame=True, arbitration_id=0x040, is_extended_id=False, timestamp=0))
         assert h.wait_for(lambda: h.daemon.stats.bus_off_events == 1, 3)
