@@ -20,6 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="PRIO",
         help="run the gateway threads SCHED_FIFO at PRIO (as the systemd unit does; needs privileges)",
     )
+    parser.add_argument(
+        "--repeat", type=int, default=3, metavar="N", help="repetitions of each figure (medians; majority for a rate)"
+    )
     parser.add_argument("--json", type=Path, default=None, metavar="FILE", help="also write the results as JSON")
 
 
@@ -29,7 +32,9 @@ def main(args: argparse.Namespace) -> int:
     from gearcan.service.perf import DEFAULT_CONFIG, as_dict, format_table, run_perf
 
     logging.getLogger("gearcan").setLevel(logging.ERROR)
-    res = run_perf(args.config or DEFAULT_CONFIG, quick=args.quick, max_rate=args.max_rate, rt=args.rt)
+    res = run_perf(
+        args.config or DEFAULT_CONFIG, quick=args.quick, max_rate=args.max_rate, rt=args.rt, repeat=max(1, args.repeat)
+    )
     print(format_table(res))
     if args.json:
         args.json.write_text(json.dumps(as_dict(res), indent=2))

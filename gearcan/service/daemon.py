@@ -80,6 +80,8 @@ class DaemonStats:
     rx_errors: int = 0
     reloads_ok: int = 0
     reloads_failed: int = 0
+    wake_late_max_s: float = 0.0
+    """Worst lateness of the loop's wake-up against its tick deadline."""
 
 
 class Daemon:
@@ -144,6 +146,8 @@ class Daemon:
         self.tick_t = math.nan
         """Time of the tick whose frame is being sent (for ``on_frame_sent`` instrumentation)."""
         self.record_rx = False
+        self.record_late: list[tuple[float, float]] | None = None
+        """When a list: (tick deadline, wake-up lateness) of every tick (benchmarks)."""
         self.tick_rx: list[float] | None = None
         """With ``record_rx``: receive times of the frames fed in that tick."""
         self.loop_thread_id: int | None = None
@@ -318,7 +322,12 @@ class Daemon:
                 sleep(delay / self.time_scale)  # one clock_nanosleep; a signal or stop() is seen within a period
             if stop.is_set():
                 break
-            behind = int((clock() - t_tick) / period)
+            late = clock() - t_tick
+            if late > self.stats.wake_late_max_s:
+                self.stats.wake_late_max_s = late
+            if self.record_late is not None:
+                self.record_late.append((t_tick, late))
+            behind = int(late / period)
             frames = listener.drain()
             if behind <= 0:
                 for t_rx, msg in frames:

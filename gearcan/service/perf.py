@@ -38,6 +38,11 @@ DEFAULT_CONFIG = REPO / "config" / "demo.yaml"
 @dataclass
 class PerfResult:
     compute_tick_ms: dict[str, float] = field(default_factory=dict)
+    compute_tick_after_sleep_ms: dict[str, float] = field(default_factory=dict)
+    """The same with a 12 ms sleep before each tick (as in the daemon: cold caches, idle CPU)."""
+    latency_runs: list[dict[str, float]] = field(default_factory=list)
+    """tick deadline -> sent of each repetition; ``latency_tick_ms`` holds their medians."""
+    repeat: int = 1
     latency_tick_ms: dict[str, float] = field(default_factory=dict)
     latency_rx_tx_ms: dict[str, float] = field(default_factory=dict)
     rates: list[dict[str, Any]] = field(default_factory=list)
@@ -211,9 +216,12 @@ def measure_timer_baseline(duration_s: float, period_s: float = 0.012, rt: int =
     return out
 
 
-def measure_compute(config: Path, maneuver: str = "upshift-1-5") -> dict[str, float]:
+def measure_compute(
+    config: Path, maneuver: str = "upshift-1-5", sleep_s: float = 0.0, max_ticks: int | None = None
+) -> dict[str, float]:
     """CPU cost of one tick without I/O or scheduling: feed the tick's frames + tick + encode, in lock-step on a
-    simulated run (perf_counter around each tick)."""
+    simulated run (perf_counter around each tick). With ``sleep_s`` > 0 the loop sleeps that long before each
+    tick, as the daemon does: the cost with caches and CPU state as the sleep leaves them."""
     from gearcan.canio.simtraffic import messages_from_run
     from gearcan.core.hold import tick_grid
     from gearcan.sim import simulate
@@ -227,7 +235,9 @@ def measure_compute(config: Path, maneuver: str = "upshift-1-5") -> dict[str, fl
     cost: list[float] = []
     i = 0
     pc = time.perf_counter
-    for t in ticks:
+    for t in ticks if max_ticks is None else ticks[:max_ticks]:
+        if sleep_s > 0:
+            time.sleep(sleep_s)
         c0 = pc()
         while i < len(msgs) and msgs[i].timestamp <= t:
             p.feed(msgs[i], msgs[i].timestamp)
@@ -316,8 +326,17 @@ def measure_cpu(
         }
 
 
-def run_perf(config: Path = DEFAULT_CONFIG, quick: bool = False, max_rate: float = 32000, rt: int = 0) -> PerfResult:
-    res = PerfResult()
+def _median_of(runs: list[dict[str, float]]) -> dict[str, float]:
+    keys = set.intersection(*(set(r) for r in runs)) if runs else set()
+    return {k: float(np.median([r[k] for r in runs])) for k in sorted(keys)}
+
+
+def run_perf(
+    config: Path = DEFAULT_CONFIG, quick: bool = False, max_rate: float = 32000, rt: int = 0, repeat: int = 3
+) -> PerfResult:
+    """Every figure ``repeat`` times, side by side: latency figures are the medians over the repetitions, and a
+    rate step passes when the majority of its tries pass (one stall of a shared machine does not decide it)."""
+    res = PerfResult(repeat=repeat)
     res.machine = {
         "cpus": os.cpu_count(),
         "load_avg_1min": round(os.getloadavg()[0], 2),
@@ -326,12 +345,21 @@ def run_perf(config: Path = DEFAULT_CONFIG, quick: bool = False, max_rate: float
     }
     res.timer_baseline = measure_timer_baseline(1.0 if quick else 3.0, rt=rt)
     res.compute_tick_ms = measure_compute(config)
-    res.latency_tick_ms, res.latency_rx_tx_ms = measure_latency(config, 1.0 if quick else 5.0, rt)
+    res.compute_tick_after_sleep_ms = measure_compute(config, sleep_s=0.012, max_ticks=150 if quick else 500)
+    rx_runs = []
+    for _ in range(repeat):
+        tick_lat, rx_tx = measure_latency(config, 1.0 if quick else 5.0, rt)
+        res.latency_runs.append(tick_lat)
+        rx_runs.append(rx_tx)
+    res.latency_tick_ms, res.latency_rx_tx_ms = _median_of(res.latency_runs), _median_of(rx_runs)
     fps = 2000.0
     while fps <= max_rate:
         dur = 0.5 if quick else 2.0
         allowed = int(math.ceil(2 * res.timer_baseline.get("missed_per_s", 0.0) * dur))
-        r = measure_rate(config, fps, dur, rt, allowed)
+        tries = [measure_rate(config, fps, dur, rt, allowed) for _ in range(repeat)]
+        passed = sum(t["ok"] for t in tries)
+        r = {**tries[-1], "tries": repeat, "passed": passed, "ok": 2 * passed > repeat}
+        r["missed_ticks"] = [t["missed_ticks"] for t in tries]
         res.rates.append(r)
         if not r["ok"]:
             break
@@ -351,7 +379,13 @@ def format_table(res: PerfResult) -> str:
             "-",
         ),
         (
-            "tick deadline -> output sent p50 / p99 / max [ms]",
+            "the same after a 12 ms sleep (as in the loop: cold caches) [ms]",
+            f"{res.compute_tick_after_sleep_ms.get('p50', math.nan):.3f} / "
+            f"{res.compute_tick_after_sleep_ms.get('p99', math.nan):.3f}",
+            "-",
+        ),
+        (
+            f"tick deadline -> output sent p50 / p99 / max [ms] (median of {res.repeat})",
             f"{lt.get('p50', math.nan):.3f} / {lt.get('p99', math.nan):.3f} / {lt.get('max', math.nan):.2f}",
             "p99 <= 1 ms",
         ),
@@ -380,8 +414,9 @@ def format_table(res: PerfResult) -> str:
     lines.append(
         "rate steps: "
         + ", ".join(
-            f"{r['target_fps']:.0f}/s {'ok' if r['ok'] else 'FAIL'} "
-            f"(missed {r['missed_ticks']}/{r['allowed_missed']}, drops {r['queue_drops']}, lost {r['relevant_lost']})"
+            f"{r['target_fps']:.0f}/s {'ok' if r['ok'] else 'FAIL'} {r['passed']}/{r['tries']} "
+            f"(missed {r['missed_ticks']} allowed {r['allowed_missed']}, drops {r['queue_drops']}, "
+            f"lost {r['relevant_lost']})"
             for r in res.rates
         )
     )
@@ -390,6 +425,10 @@ def format_table(res: PerfResult) -> str:
         f"timer baseline (bare 12 ms sleep loop): late p50 {tb.get('late_p50_ms', math.nan):.2f} ms, "
         f"p99 {tb.get('late_p99_ms', math.nan):.2f} ms, missed {tb.get('missed_per_s', math.nan):.2f}/s "
         "(a rate step passes with at most twice the baseline's missed ticks)"
+    )
+    lines.append(
+        "tick deadline -> sent p99 per repetition [ms]: "
+        + ", ".join(f"{r.get('p99', math.nan):.3f}" for r in res.latency_runs)
     )
     lines.append(f"machine: {res.machine}")
     return "\n".join(lines)
