@@ -31,6 +31,14 @@ Identification delay
     output of g while another gear is truly engaged does not. ``t*`` must be before ``t_exit``; an engagement with
     no such tick is *missed*. A flicker away from g shorter than 300 ms after ``t*`` therefore moves ``t*`` past it.
 
+Stalled engagement
+    When the true crank speed is given: an engagement during whose first 250 ms the engine stops or stalls (true
+    crank speed below ``STALL_RAD_S`` = 30 rad/s, about 290 rpm, at some instant: no running engine is that slow).
+    The driver stalled the engine in gear or let the clutch in with the engine dead; with the crank at or near
+    rest no signal carries the gear within the specification's 250 ms, for any method. Stalled engagements are
+    counted (``stalled``) and left out of ``within_250ms``, ``delay_ms`` and ``missed``; every tick still counts
+    for ``wrong_gear_fraction``.
+
 ``within_250ms``
     The fraction of engagements with d <= 250 ms; missed engagements count as not within.
 
@@ -78,6 +86,8 @@ EARLY_S = 1.0
 """How early, before the lock, an output of the entering gear counts (with 0 delay)."""
 WITHIN_S = 0.250
 """The specification: correct within 250 ms."""
+STALL_RAD_S = 30.0
+"""True crank speed below which the engine is stopped (a stalled engagement is not observable)."""
 SPURIOUS_WINDOW_S = 1.0
 """An output switch within this time of a true location change is explained by it."""
 
@@ -113,6 +123,8 @@ class Engagement:
     delay_s: float
     reengagement: bool = False
     """The same gear was engaged just before, separated only by an N interval shorter than 300 ms (a slip)."""
+    stalled: bool = False
+    """The engine stops or stalls within 250 ms of the entry (see the module docstring): not scored."""
 
     @property
     def missed(self) -> bool:
@@ -201,8 +213,10 @@ def score_run(
     out_location: npt.ArrayLike,
     out_valid: npt.ArrayLike | None = None,
     confidence: npt.ArrayLike | None = None,
+    truth_omega_e_rad_s: npt.ArrayLike | None = None,
 ) -> RunMetrics:
-    """All metrics' raw material for one recording (definitions in the module docstring)."""
+    """All metrics' raw material for one recording (definitions in the module docstring); with the true crank
+    speed (on the truth grid), stalled engagements are marked."""
     truth_t_s = np.asarray(truth_t_s, dtype=np.float64)
     tick_t = np.asarray(out_t_s, dtype=np.float64)
     out = asserted_location(out_location, out_valid)
@@ -218,6 +232,9 @@ def score_run(
     m.invalid_ticks = int(np.count_nonzero(~valid))
     ivs = intervals(truth_t_s, truth_location)
     t_first = float(truth_t_s[0])
+    we_true = None if truth_omega_e_rad_s is None else np.asarray(truth_omega_e_rad_s, dtype=np.float64)
+    if we_true is not None and we_true.shape != truth_t_s.shape:
+        raise ValueError("truth_omega_e_rad_s must be on the truth grid")
 
     for i, iv in enumerate(ivs):
         if iv.duration_s < MIN_INTERVAL_S - 1e-9 or iv.t_enter_s <= t_first:
@@ -238,7 +255,11 @@ def score_run(
             )
             d = float("nan") if np.isnan(t_star) else max(0.0, t_star - t_enter)
             re = i >= 2 and iv.prev == N and ivs[i - 1].duration_s < MIN_INTERVAL_S and ivs[i - 2].location == g
-            m.engagements.append(Engagement(g, t_enter, t_exit, d, bool(re)))
+            stalled = False
+            if we_true is not None:
+                a, b = np.searchsorted(truth_t_s, [t_enter, min(t_enter + WITHIN_S, t_exit)], side="left")
+                stalled = bool(np.min(we_true[a : max(b, a + 1)]) < STALL_RAD_S)
+            m.engagements.append(Engagement(g, t_enter, t_exit, d, bool(re), stalled))
         else:
             t_enter, t_exit = iv.t_enter_s, iv.t_exit_s
             t_star = _first_holding_tick(out == N, tick_t, t_enter, t_exit, lambda t, tx=t_exit: min(t + HOLD_S, tx))
@@ -313,7 +334,8 @@ def calibration_curve(confidence: FloatArray, correct: npt.ArrayLike, bins: int 
 
 def summarize(runs: Sequence[RunMetrics], calibration: bool = False) -> dict[str, Any]:
     """Aggregate runs: engagements pooled, wrong-gear as a fraction of all ticks, spurious switches per total hour."""
-    engagements = [e for r in runs for e in r.engagements]
+    everything = [e for r in runs for e in r.engagements]
+    engagements = [e for e in everything if not e.stalled]
     delays = [e.delay_s for e in engagements]
     n_eng = len(engagements)
     within = sum(1 for d in delays if not np.isnan(d) and d <= WITHIN_S + 1e-9)
@@ -325,6 +347,7 @@ def summarize(runs: Sequence[RunMetrics], calibration: bool = False) -> dict[str
     out: dict[str, Any] = {
         "engagements": n_eng,
         "reengagements": sum(1 for e in engagements if e.reengagement),
+        "stalled": len(everything) - n_eng,
         "within_250ms": round(within / n_eng, 4) if n_eng else None,
         "delay_ms": _pct(delays, DELAY_QUANTILES),
         "wrong_gear_fraction": round(sum(r.wrong_gear_ticks for r in runs) / ticks, 6) if ticks else None,

@@ -82,7 +82,16 @@ def inputs_from_run(run: Any, vehicle: Vehicle, period_s: float = PERIOD_S, stal
 def score(run: Any, est: BatchEstimate) -> M.RunMetrics:
     """Metrics' raw material of one method's output on one run."""
     tr = run.truth
-    return M.score_run(tr.t_s, tr.location, tr.lever, est.t_s, est.location, est.valid, est.confidence)
+    return M.score_run(
+        tr.t_s,
+        tr.location,
+        tr.lever,
+        est.t_s,
+        est.location,
+        est.valid,
+        est.confidence,
+        getattr(tr, "omega_e_rad_s", None),  # the true crank speed marks stalled engagements
+    )
 
 
 def maneuver_family(run: Any) -> str:

@@ -16,6 +16,7 @@ COLUMNS = (
     ("delay_ms.p99", "d p99"),
     ("delay_ms.max", "d max"),
     ("missed", "missed"),
+    ("stalled", "stalled"),
     ("wrong_gear_fraction", "wrong gear"),
     ("n_delay_ms.p50", "N p50"),
     ("n_delay_ms.p90", "N p90"),
@@ -115,7 +116,8 @@ def markdown_report(doc: Mapping[str, Any], command: str) -> str:
         f"### gearcan bench: suite `{doc['suite']}`, seed {doc['seed']}",
         "",
         f"Reproduce with `{command}`. {doc['engagements']} engagements in {doc['runs']} runs "
-        f"({doc['duration_s']:.0f} s simulated).",
+        f"({doc['duration_s']:.0f} s simulated); `stalled`: engagements with the engine stopped, not scored "
+        "(docs/bench.md).",
         "",
         markdown_table(rows(doc, "methods")),
         "",

@@ -90,6 +90,9 @@ class BayesTuning:
     the revs of a downshift: a small value asks for persistent evidence."""
     confirm_pressed_s: float = 0.2
     """While the switch reads pressed, a new gear is output only after its posterior has stayed >= p_on this long."""
+    pressed_ratio_band: float = 0.0
+    """When > 0: while the switch reads pressed, the confirmation above also needs the speed ratio within this
+    log-ratio distance of the gear's, on every sample of it (a lock holds the ratio; a sweep passes through)."""
     p_leave_pressed: float = 0.8
     """Per-sample probability that a gear is left while the clutch switch reads pressed."""
     clutch_llr: float = 10.0
@@ -104,6 +107,30 @@ class BayesTuning:
     linear through these points; an isotonic fit of the reliability curve of ``gearcan bench --suite full`` (seed 0).
     Empty tuples: the raw posterior."""
     limits: GateLimits = GateLimits()
+
+
+@dataclass(frozen=True)
+class BayesFastTuning(BayesTuning):
+    """Method ``bayes-fast``: the same filter, tuned to adopt a gear while the clutch switch still reads pressed
+    (one confirming sample with the ratio within 3.7 % of the gear's) instead of waiting about 100 ms for the switch
+    to open. Found by a local search on ``gearcan bench --suite full`` (seed 0) for p50 <= 50 ms at the lowest
+    wrong-gear time; the price is a few wrong-gear ticks where the revs sweep past a gear's ratio with the pedal
+    down (README, "bayes-fast")."""
+
+    confirm_pressed_s: float = 0.012
+    pressed_ratio_band: float = 0.037
+    p_engage_pressed: float = 2e-4
+    clutch_llr: float = 4.8
+    clutch_window_s: float = 0.9
+    sigma_neutral: float = 0.008
+    n_residual_sigmas: float = 5.8
+    p_leave_pressed: float = 0.77
+    reengage_pressed_factor: float = 1e-5
+    p_on: float = 0.944
+    p_engage: float = 0.0014
+    residual_cap_sigmas: float = 3.3
+    sigma_ratio_log: float = 0.30
+    n_ratio_sigmas: float = 0.46
 
 
 _EXCLUDED = -1e6
@@ -270,7 +297,36 @@ class BayesEstimator:
         self._best = 0
         self._best_run = 0
 
-    def _forward(self, lik: list[float] | None, fresh: bool = False, pressed: bool = False) -> tuple[int, float]:
+    def band_gear(self, omega_e: float, omega_w: float) -> int:
+        """State index (1..G) of the gear whose ratio lies within ``pressed_ratio_band`` of omega_w/omega_e, else 0."""
+        b = self.tuning.pressed_ratio_band
+        if b <= 0:
+            return -1
+        if not (omega_e > 0 and omega_w != 0 and math.isfinite(omega_w)):
+            return 0
+        lr = math.log(abs(omega_w) / omega_e)
+        for j, lt in enumerate(self._log_tau_l):
+            if abs(lr - lt) <= b:
+                return j + 1
+        return 0
+
+    def band_gears(self, omega_e: FloatArray, omega_w: FloatArray) -> npt.NDArray[np.int64]:
+        """``band_gear`` of every sample."""
+        n = omega_e.shape[0]
+        b = self.tuning.pressed_ratio_band
+        if b <= 0:
+            return np.full(n, -1, dtype=np.int64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lr = np.log(np.abs(omega_w) / omega_e)
+            inside = np.abs(lr[:, None] - self._log_tau[None, :]) <= b
+        inside &= ((omega_e > 0) & (omega_w != 0) & np.isfinite(omega_w))[:, None]
+        first = np.argmax(inside, axis=1) + 1
+        out: npt.NDArray[np.int64] = np.where(inside.any(axis=1), first, 0).astype(np.int64)
+        return out
+
+    def _forward(
+        self, lik: list[float] | None, fresh: bool = False, pressed: bool = False, band: int = -1
+    ) -> tuple[int, float]:
         """One forward-filter step from the row of likelihoods exp(l - max l) (None: no evidence, e.g. low speed);
         ``fresh``: the clutch switch closed less than clutch_window_s ago; ``pressed``: it reads pressed.
         Returns (output index, confidence)."""
@@ -308,7 +364,8 @@ class BayesEstimator:
         pmax = max(p)
         best = p.index(pmax)
         confident = pmax >= self._p_on
-        self._best_run = self._best_run + 1 if best == self._best and confident else 0
+        held = confident and (band < 0 or band == best or not pressed)
+        self._best_run = self._best_run + 1 if best == self._best and held else 0
         self._best = best
         out = self._out
         if out == 0 or p[out] < self._p_off:
@@ -355,7 +412,8 @@ class BayesEstimator:
                 out, conf = self._forward(None, fresh, pressed)
             else:
                 m = max(ll)
-                out, conf = self._forward([math.exp(x - m) for x in ll], fresh, pressed)
+                band = self.band_gear(omega_e_rad_s, omega_w_rad_s)
+                out, conf = self._forward([math.exp(x - m) for x in ll], fresh, pressed, band)
             mask = self._mask()
             if low:
                 return Estimate(t_s, N, Validity.LOW_SPEED, mask, norms_t, self.calibrate(self._p[0]))
@@ -435,8 +493,9 @@ class BayesEstimator:
             outs: list[int] = []
             confs: list[float] = []
             posts: list[list[float]] = []
-            for lk, lo, fr, pr in zip(lik, low, fresh_l, pressed_l, strict=True):
-                out, conf = forward(None if lo else lk, fr, pr)
+            bands = self.band_gears(we[rows], ww[rows]).tolist()
+            for lk, lo, fr, pr, bd in zip(lik, low, fresh_l, pressed_l, bands, strict=True):
+                out, conf = forward(None if lo else lk, fr, pr, -1 if lo else bd)
                 outs.append(out)
                 confs.append(conf)
                 posts.append(self._p)

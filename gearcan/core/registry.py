@@ -8,7 +8,7 @@ from typing import Any
 
 from gearcan.errors import ConfigError
 
-from .bayes import BayesEstimator, BayesTuning
+from .bayes import BayesEstimator, BayesFastTuning, BayesTuning
 from .estimator import Estimator
 from .gate import GateLimits
 from .paper import PaperObserver, PaperTuning
@@ -19,6 +19,7 @@ METHODS: dict[str, tuple[type[Any], type[Any]]] = {
     "paper": (PaperObserver, PaperTuning),
     "ratio": (RatioEstimator, RatioTuning),
     "bayes": (BayesEstimator, BayesTuning),
+    "bayes-fast": (BayesEstimator, BayesFastTuning),
 }
 DEFAULT_METHOD = "bayes"
 

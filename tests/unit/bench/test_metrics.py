@@ -232,3 +232,24 @@ def test_reengagement_after_a_short_slip_is_counted_and_flagged():
     assert m.engagements[1].delay_s == 0.0
     assert m.wrong_gear_ticks == 0  # 2 during the slip is the lever gear
     assert M.summarize([m])["reengagements"] == 1
+
+
+def test_stalled_engagement_is_counted_but_not_scored():
+    tr = truth([(0, 1, 2.0), (1, 1, 1.0), (0, 0, 1.0), (2, 2, 1.0), (0, 0, 1.0)])
+    we = np.full(tr[0].shape[0], 150.0)
+    we[(tr[0] >= 2.1) & (tr[0] < 2.2)] = 10.0  # the engine stalls 100 ms into the 1st-gear engagement
+    out = output([(4.05, 2), (5.0, 0)], 6.0)  # 1st never identified (no motion), 2nd in 50 ms
+    m = M.score_run(tr[0], tr[1], tr[2], out[0], out[1], truth_omega_e_rad_s=we)
+    assert [e.stalled for e in m.engagements] == [True, False]
+    s = M.summarize([m])
+    assert s["stalled"] == 1 and s["engagements"] == 1
+    assert s["within_250ms"] == 1.0 and s["missed"] == 0
+    # a stall after the 250 ms window does not make the engagement unobservable
+    we[:] = 150.0
+    we[(tr[0] >= 2.5) & (tr[0] < 2.6)] = 10.0
+    s = M.summarize([M.score_run(tr[0], tr[1], tr[2], out[0], out[1], truth_omega_e_rad_s=we)])
+    assert s["stalled"] == 0 and s["missed"] == 1 and s["within_250ms"] == 0.5
+    # without the crank speed nothing is marked
+    assert M.summarize([score(tr, out)])["stalled"] == 0
+    with pytest.raises(ValueError):
+        M.score_run(tr[0], tr[1], tr[2], out[0], out[1], truth_omega_e_rad_s=we[:-1])

@@ -72,3 +72,29 @@ def test_run_twice_is_identical(vehicle, method):
     est = make_estimator(method, vehicle)
     a, b = est.run(inputs), est.run(inputs)
     np.testing.assert_array_equal(a.location, b.location)
+
+
+@pytest.mark.parametrize("tuning", [{}, {"pressed_ratio_band": 0.05, "confirm_pressed_s": 0.024}])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_bayes_streaming_equals_batch_with_clutch_switch_and_direction(vehicle, tuning, seed):
+    """The clutch switch (pressed runs, fresh presses) and psi 'reverse' go through both forms alike."""
+    base = random_drive(vehicle, seed)
+    rng = np.random.default_rng(seed + 10)
+    n = len(base)
+    clutch = np.zeros(n)
+    for _ in range(10):
+        k = int(rng.integers(0, n - 60))
+        clutch[k : k + int(rng.integers(5, 60))] = 1.0
+    clutch[rng.integers(0, n, 5)] = np.nan
+    reverse = np.where(rng.random(n) < 0.02, np.nan, 0.0)
+    inputs = Inputs(base.t_s, base.omega_e_rad_s, base.omega_w_rad_s, base.T_e_Nm, clutch, reverse)
+    est = make_estimator("bayes", vehicle, tuning)
+    batch = est.run(inputs)
+    est.reset()
+    rows = [
+        est.step(float(t), float(a), float(b), float(c), float(cl), float(rv))
+        for t, a, b, c, cl, rv in zip(
+            inputs.t_s, inputs.omega_e_rad_s, inputs.omega_w_rad_s, inputs.T_e_Nm, clutch, reverse, strict=True
+        )
+    ]
+    assert_same(batch, rows)
