@@ -61,6 +61,11 @@ def signature_bits(gears: tuple[int, ...]) -> tuple[int, ...]:
     return tuple(SIGNATURE_BIT_R if g == -1 else g - 1 for g in gears)
 
 
+MIN_SIGNAL_BITS = {"Gear": 4, "Status": 3, "Confidence": 7, "Signatures": 16, "TimedOutInputs": 8}
+"""Width each output signal needs for every raw value gearcan writes (gear codes 0..15, status 0..4, 0..100 %,
+signature bits 0..15, 8 timed-out inputs)."""
+
+
 @dataclass(frozen=True)
 class OutputFrameSpec:
     frame_id: int
@@ -101,6 +106,12 @@ class OutputEncoder:
             raise ConfigError(
                 "output.message", "E2E P01 layout needs CRC at bits 0..7 and AliveCounter at 8..11", source
             )
+        for name, bits in MIN_SIGNAL_BITS.items():  # every value gearcan writes fits: no per-frame range check
+            sig = self._msg.get_signal_by_name(name)
+            if sig.length < bits or sig.is_signed:
+                raise ConfigError(
+                    "output.message", f"{message}.{name} needs an unsigned signal of at least {bits} bits", source
+                )
         if period_ms is None:
             period_ms = float(self._msg.cycle_time) if self._msg.cycle_time else 12.0
         fid = self._msg.frame_id if frame_id is None else frame_id
@@ -148,7 +159,8 @@ class OutputEncoder:
         v["Confidence"] = confidence_pct
         v["Signatures"] = signatures
         v["TimedOutInputs"] = timed_out_inputs
-        data = bytearray(self._msg.encode(v, scaling=False, strict=True))
+        # strict=False: the layout was checked once (MIN_SIGNAL_BITS); cantools' per-frame checks cost a third of a tick
+        data = bytearray(self._msg.encode(v, scaling=False, strict=False))
         p01_protect(data, self.spec.data_id, self.counter)
         return can.Message(
             arbitration_id=self.spec.frame_id,

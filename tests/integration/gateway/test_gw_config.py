@@ -286,3 +286,24 @@ def test_status_initialising_timeout_fault_and_degraded(tmp_path: Path) -> None:
 def test_config_dict_is_the_demo_config() -> None:
     d = config_dict("x")
     assert d["bus"] == {"interface": "virtual", "channel": "x", "receive_own_messages": False}
+
+
+def test_output_signal_too_narrow_is_a_config_error(tmp_path: Path) -> None:
+    """The encoder checks the output layout once, so the per-frame encode can skip cantools' range checks."""
+    from gearcan.canio.encoder import OutputEncoder
+    from gearcan.errors import ConfigError
+
+    src = (REPO / "dbc" / "gearcan_output.dbc").read_text()
+    narrow = tmp_path / "narrow.dbc"
+    narrow.write_text(src.replace("SG_ Signatures : 32|16@1+", "SG_ Signatures : 32|8@1+"))
+    with pytest.raises(ConfigError, match="Signatures needs an unsigned signal of at least 16 bits"):
+        OutputEncoder(narrow)
+    enc = OutputEncoder(REPO / "dbc" / "gearcan_output.dbc")
+    frame = enc.encode(9, Status.VALID, 100, 0xFFFF, 0xFF, True)
+    decoded = enc.message.decode(bytes(frame.data), decode_choices=False)
+    assert (decoded["Gear"], decoded["Confidence"], decoded["Signatures"], decoded["TimedOutInputs"]) == (
+        9,
+        100,
+        0xFFFF,
+        0xFF,
+    )

@@ -103,3 +103,22 @@ def test_confidence_map_validation(vehicle):
     assert est.calibrate(-1.0) == 0.2 and est.calibrate(2.0) == 0.8
     assert est.calibrate(0.25) == pytest.approx(float(np.interp(0.25, [0, 1], [0.2, 0.8])))
     assert math.isfinite(est.calibrate(0.3))
+
+
+def test_while_pressed_a_gear_off_its_ratio_band_is_not_adopted(vehicle):
+    """``pressed_ratio_band`` (bayes-fast): with the switch pressed, a gear is output only while the speed ratio is
+    within the band of its own; the same data 10 % off the ratio give no gear while pressed."""
+    fast = make_estimator("bayes-fast", vehicle)
+    band = fast.tuning.pressed_ratio_band
+    inputs, _ = simulate_gear_schedule(vehicle, [(3, 2.0)])
+    n = len(inputs)
+    pressed = np.ones(n)
+    release_k = int(1.5 / 0.012)
+    pressed[release_k:] = 0.0
+    on_ratio = stream(fast, inputs, pressed)
+    first = next(k for k, r in enumerate(on_ratio) if r.location == 3)
+    assert first < release_k  # adopted while pressed: the ratio is the gear's
+    off = Inputs(inputs.t_s, inputs.omega_e_rad_s, inputs.omega_w_rad_s * 1.10, inputs.T_e_Nm)
+    assert abs(math.log(1.10)) > band
+    rows = stream(fast, off, pressed)
+    assert all(r.location == N for r in rows[:release_k])
