@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from gearcan.core.hold import hold, tick_grid
+from gearcan.core.psi import reverse_psi_batch
 from gearcan.core.types import BatchEstimate, Inputs
 from gearcan.core.vehicle import Vehicle
 
@@ -68,7 +69,7 @@ def inputs_from_run(run: Any, vehicle: Vehicle, period_s: float = PERIOD_S, stal
     if vehicle.signed_reverse:
         v_kmh = np.where(direction < 0, -v_kmh, v_kmh)
     omega_w = held(abs_.t_s, v_kmh / 3.6 / vehicle.tire_radius_m)
-    reverse = held(abs_.t_s, np.where(direction < 0, 1.0, np.where(direction > 0, 0.0, np.nan)))
+    reverse = held(abs_.t_s, reverse_psi_batch(direction))
     return Inputs(
         t_s=ticks,
         omega_e_rad_s=omega_e,

@@ -33,3 +33,26 @@ def allowed_row(gears: tuple[int, ...], reverse: float) -> tuple[bool, ...] | No
         return None
     back = reverse >= 0.5
     return tuple((g == R) == back for g in gears)
+
+
+def reverse_psi(direction: float, reverse_light: float = float("nan")) -> float:
+    """psi 'reverse' from the ABS direction (< 0 backwards, > 0 forwards, 0 or NaN unknown) and the reverse light
+    (> 0.5 on, else off; NaN unknown or not mapped): 1 backwards, 0 forwards, NaN unknown. A known direction wins
+    over the light (the light says where the lever is, the wheels how the car moves)."""
+    if direction < 0:
+        return 1.0
+    if direction > 0:
+        return 0.0
+    if reverse_light != reverse_light:
+        return float("nan")
+    return 1.0 if reverse_light > 0.5 else 0.0
+
+
+def reverse_psi_batch(direction: FloatArray, reverse_light: FloatArray | None = None) -> FloatArray:
+    """:func:`reverse_psi` of every sample."""
+    d = np.asarray(direction, dtype=np.float64)
+    light = np.full(d.shape, np.nan) if reverse_light is None else np.asarray(reverse_light, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        out: FloatArray = np.where(np.isnan(light), np.nan, (light > 0.5).astype(np.float64))
+        out = np.where(d < 0, 1.0, np.where(d > 0, 0.0, out))
+    return out

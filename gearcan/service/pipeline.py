@@ -40,6 +40,7 @@ from gearcan.canio.signalmap import (
 )
 from gearcan.config.service import INPUT_NAMES
 from gearcan.core.estimator import Estimator
+from gearcan.core.psi import reverse_psi
 from gearcan.core.types import Estimate, Validity
 
 log = logging.getLogger(__name__)
@@ -223,17 +224,11 @@ class Pipeline:
         return res
 
     def _reverse(self, mask: int) -> float:
-        """The discrete output psi 'reverse' for the core: 1 moving backwards / reverse light on, 0 known forwards
-        (or reverse light off), NaN unknown or timed out."""
-        if self.specs[WHEEL_DIRECTION] is not None and not mask >> WHEEL_DIRECTION & 1:
-            d = self.value[WHEEL_DIRECTION]
-            if d < 0:
-                return 1.0
-            if d > 0:
-                return 0.0
-        if self.specs[REVERSE_LIGHT] is not None and not mask >> REVERSE_LIGHT & 1:
-            return 1.0 if self.value[REVERSE_LIGHT] > 0.5 else 0.0
-        return math.nan
+        """The discrete output psi 'reverse' for the core (``core.psi.reverse_psi``) from the inputs not timed out."""
+        nan = math.nan
+        d = self.value[WHEEL_DIRECTION] if self.specs[WHEEL_DIRECTION] is not None else nan
+        light = self.value[REVERSE_LIGHT] if self.specs[REVERSE_LIGHT] is not None else nan
+        return reverse_psi(nan if mask >> WHEEL_DIRECTION & 1 else d, nan if mask >> REVERSE_LIGHT & 1 else light)
 
     def _step_shadow(self, t_s: float, inputs: tuple[float, float, float, float, float]) -> None:
         assert self._shadow is not None

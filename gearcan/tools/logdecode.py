@@ -32,6 +32,7 @@ from gearcan.canio.decoder import DecodedLog, Decoder, decode_messages
 from gearcan.canio.signalmap import InputSpec
 from gearcan.config.service import INPUT_NAMES, ServiceConfig, load_service_config
 from gearcan.core.hold import hold, tick_grid
+from gearcan.core.psi import reverse_psi_batch
 from gearcan.errors import InputError
 
 FloatArray = np.ndarray
@@ -413,15 +414,9 @@ def tick_inputs(decoded: DecodedLog, specs: tuple[InputSpec, ...], period_s: flo
             ww = np.where(neg, -ww, ww)
     te = np.where(tout["engine_torque"], np.nan, values["engine_torque"]) if "engine_torque" in values else nan
     cl = np.where(tout["clutch"], np.nan, values["clutch"]) if "clutch" in values else nan
-    rev = nan.copy()
-    if "reverse_light" in values:
-        light = values["reverse_light"]
-        with np.errstate(invalid="ignore"):
-            rev = np.where(tout["reverse_light"] | np.isnan(light), np.nan, (light > 0.5).astype(float))
-    if "wheel_direction" in values:
-        d = np.where(tout["wheel_direction"], np.nan, values["wheel_direction"])
-        with np.errstate(invalid="ignore"):
-            rev = np.where(d < 0, 1.0, np.where(d > 0, 0.0, rev))
+    light = np.where(tout["reverse_light"], np.nan, values["reverse_light"]) if "reverse_light" in values else nan
+    d = np.where(tout["wheel_direction"], np.nan, values["wheel_direction"]) if "wheel_direction" in values else nan
+    rev = reverse_psi_batch(d, light)
     return TickInputs(
         t0_s=t0, t_s=rel, period_s=period_s, values=values, age_s=ages, timed_out=tout, stale_required=stale,
         never_seen_required=init_ok & stale, omega_e_rad_s=we, omega_w_rad_s=ww, T_e_Nm=te, clutch=cl, reverse=rev,

@@ -38,3 +38,18 @@ def test_direction_separates_first_from_reverse(vehicle, method):
         for t, a, b, c in zip(back.t_s, back.omega_e_rad_s, back.omega_w_rad_s, back.T_e_Nm, strict=True)
     ]
     assert [r.location for r in rows] == b_back.location.tolist()
+
+
+def test_reverse_psi_direction_wins_over_the_light_and_batch_agrees():
+    from gearcan.core.psi import reverse_psi, reverse_psi_batch
+
+    nan = float("nan")
+    cases = [(-1, nan, 1.0), (1, nan, 0.0), (0, nan, nan), (nan, nan, nan), (0, 1, 1.0), (nan, 0, 0.0), (1, 1, 0.0)]
+    cases += [(-1, 0, 1.0), (nan, 0.7, 1.0)]
+    got = [reverse_psi(d, light) for d, light, _ in cases]
+    want = [w for _, _, w in cases]
+    np.testing.assert_array_equal(got, want)
+    d = np.array([c[0] for c in cases], dtype=float)
+    light = np.array([c[1] for c in cases], dtype=float)
+    np.testing.assert_array_equal(reverse_psi_batch(d, light), want)
+    np.testing.assert_array_equal(reverse_psi_batch(d[:2]), [1.0, 0.0])
