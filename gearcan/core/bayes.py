@@ -298,7 +298,8 @@ class BayesEstimator:
         self._best_run = 0
 
     def band_gear(self, omega_e: float, omega_w: float) -> int:
-        """State index (1..G) of the gear whose ratio lies within ``pressed_ratio_band`` of omega_w/omega_e, else 0."""
+        """State index (1..G) of the gear whose ratio lies within ``pressed_ratio_band`` of omega_w/omega_e, else 0;
+        -1 when the band is off (``pressed_ratio_band`` = 0)."""
         b = self.tuning.pressed_ratio_band
         if b <= 0:
             return -1
@@ -364,8 +365,8 @@ class BayesEstimator:
         pmax = max(p)
         best = p.index(pmax)
         confident = pmax >= self._p_on
-        held = confident and (band < 0 or band == best or not pressed)
-        self._best_run = self._best_run + 1 if best == self._best and held else 0
+        confirms = confident and (band < 0 or band == best or not pressed)
+        self._best_run = self._best_run + 1 if best == self._best and confirms else 0
         self._best = best
         out = self._out
         if out == 0 or p[out] < self._p_off:

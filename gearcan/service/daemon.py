@@ -146,8 +146,6 @@ class Daemon:
         self.tick_t = math.nan
         """Time of the tick whose frame is being sent (for ``on_frame_sent`` instrumentation)."""
         self.record_rx = False
-        self.record_late: list[tuple[float, float]] | None = None
-        """When a list: (tick deadline, wake-up lateness) of every tick (benchmarks)."""
         self.tick_rx: list[float] | None = None
         """With ``record_rx``: receive times of the frames fed in that tick."""
         self.loop_thread_id: int | None = None
@@ -325,8 +323,6 @@ class Daemon:
             late = clock() - t_tick
             if late > self.stats.wake_late_max_s:
                 self.stats.wake_late_max_s = late
-            if self.record_late is not None:
-                self.record_late.append((t_tick, late))
             behind = int(late / period)
             frames = listener.drain()
             if behind <= 0:
@@ -447,7 +443,8 @@ class Daemon:
             f"skipped {self.stats.ticks_skipped}), "
             f"estimates {ps.estimates}, statuses [{statuses}], queue drops {self.listener.dropped}, "
             f"tx ok {self.stats.tx_ok} err {self.stats.tx_errors} enobufs {self.stats.tx_enobufs} "
-            f"no-bus {self.stats.tx_no_bus}, reconnects {self.stats.reconnects}, bus-off {self.stats.bus_off_events}"
+            f"no-bus {self.stats.tx_no_bus}, reconnects {self.stats.reconnects}, bus-off {self.stats.bus_off_events}, "
+            f"wake-up late max {self.stats.wake_late_max_s * 1000:.1f} ms"
         )
 
     def _log_bad_input(self, now: float) -> None:
