@@ -49,6 +49,7 @@ import numpy.typing as npt
 from .gate import GateLimits, SampleGate, gate_batch
 from .psi import allowed_by_direction, allowed_row
 from .residuals import NeutralResidual, ResidualBank
+from .state import freeze
 from .types import BatchEstimate, Estimate, FloatArray, Inputs, N, Validity
 from .vehicle import Vehicle
 
@@ -172,8 +173,9 @@ class BayesEstimator:
         self.neutral = NeutralResidual(vehicle, self.period_s, (p1, p2)) if t.sigma_neutral > 0 else None
         self._log_tau = np.log(np.abs([g.tau for g in vehicle.gears]))
         self._signs = np.sign([g.tau for g in vehicle.gears])
-        self._log_tau_l = self._log_tau.tolist()
-        self._signs_l = self._signs.tolist()
+        self._log_tau_l = tuple(self._log_tau.tolist())
+        self._signs_l = tuple(self._signs.tolist())
+        freeze(self, "_log_tau", "_signs")
         self.warmup_samples = int(math.ceil(t.warmup_s / self.period_s - 1e-9))
         self._clutch_window = int(round(t.clutch_window_s / self.period_s))
         self._confirm_pressed = int(round(t.confirm_pressed_s / self.period_s))

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from .state import freeze
 from .types import N
 
 BoolArray = npt.NDArray[np.bool_]
@@ -34,6 +35,7 @@ class IdentificationLogic:
         self.gears = tuple(int(g) for g in gears)
         self._index = {g: j for j, g in enumerate(self.gears)}
         self._bits = np.array([1 << j for j in range(len(self.gears))], dtype=np.int64)
+        freeze(self, "_bits")
         self.location = N
 
     def reset(self) -> None:

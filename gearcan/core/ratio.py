@@ -21,6 +21,7 @@ from scipy.signal import lfilter
 
 from .gate import GateLimits, SampleGate, gate_batch
 from .psi import allowed_by_direction, allowed_row
+from .state import freeze
 from .types import BatchEstimate, Estimate, FloatArray, Inputs, N, Validity
 from .vehicle import Vehicle
 
@@ -50,6 +51,7 @@ class RatioEstimator:
         self._gears_arr = np.asarray(self.gears, dtype=np.int64)
         self._log_tau = np.log(np.abs([g.tau for g in vehicle.gears]))
         self._sign = np.sign([g.tau for g in vehicle.gears])
+        freeze(self, "_gears_arr", "_log_tau", "_sign")
         self._signed = self.tuning.limits.signed_wheel_speed
         self.a = math.exp(-self.period_s / self.tuning.filter_tau_s) if self.tuning.filter_tau_s > 0 else 0.0
         self.confirm_samples = int(round(self.tuning.confirm_s / self.period_s))

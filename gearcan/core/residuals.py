@@ -27,6 +27,7 @@ import numpy.typing as npt
 from scipy.signal import lfilter, place_poles
 
 from .model import augmented, discretise, neutral_dynamics
+from .state import freeze
 from .types import FloatArray
 from .vehicle import Vehicle
 
@@ -90,6 +91,7 @@ class ResidualBank:
             self._lam, self._Vinv, self._Vinv_G, self._CV = (
                 a.real.copy() for a in (self._lam, self._Vinv, self._Vinv_G, self._CV)
             )
+        freeze(self, "poles_z", "inv_tau", "F", "Gm", "L", "_M", "_lam", "_Vinv_G", "_Vinv", "_CV")  # state: _xv
 
     # ------------------------------------------------------------------ streaming
     def restart(self, omega_e_rad_s: float, omega_w_rad_s: float) -> None:
@@ -177,6 +179,7 @@ class NeutralResidual:
         self._Vinv_G = (Vinv @ self.Gm).real.copy()
         self._CV = V[0, :].real.copy()
         self._z = np.zeros(2)
+        freeze(self, "F", "Gm", "_lam", "_Vinv", "_Vinv_G", "_CV")  # state: _z
 
     def restart(self, omega_e_rad_s: float) -> None:
         self._z[0] = omega_e_rad_s

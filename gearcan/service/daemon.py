@@ -1,8 +1,11 @@
 """The gateway daemon: bus + Notifier + bounded queue, the fixed-period main loop, systemd, reload, reconnect.
 
 Main loop, every period T (``time.monotonic()`` schedule t_k = t_0 + k T, no drift):
-sleep until t_k; drain the queue into ``Pipeline.feed`` (receive times stamped by the listener); ``Pipeline.tick(t_k)``;
-send the frame. Late by more than a period -> the missed ticks are counted and skipped (the schedule is kept).
+sleep until t_k - tick_ahead, drain the queue into ``Pipeline.feed`` (receive times stamped by the listener) and
+``Pipeline.tick_ahead(t_k)`` (the cold first code after a long sleep runs off the latency path); until t_k, wait
+for frames, decode them and compute ahead again if one changed an input; at t_k drain again, ``Pipeline.tick(t_k)``
+(the result computed ahead, or recomputed if an input changed since); send the frame. Late by more
+than a period -> the missed ticks are counted and skipped (the schedule is kept).
 Housekeeping on the same thread: STATUS= (~1 s), WATCHDOG=1 (half of WATCHDOG_USEC, only while healthy),
 rate-limited bad-input log line, stats log line, SIGHUP reload, bus fault handling:
 
@@ -43,6 +46,9 @@ from .listener import FATAL_ERRNOS, QueueListener, error_errno
 from .logsetup import set_level
 from .sdnotify import SdNotifier
 from .signals import SignalFlags
+
+_Rx = tuple[float, can.Message]
+"""A received frame with its receive time (``time.monotonic()`` base)."""
 
 log = logging.getLogger(__name__)
 
@@ -118,6 +124,7 @@ class Daemon:
             clock=clock,
             use_frame_timestamps=self.cfg.runtime.use_frame_timestamps,
             time_scale=time_scale,
+            wake_keys=frozenset(self.pipeline.decoder.keys),
         )
         self.stats = DaemonStats()
         self.bus: can.BusABC | None = None
@@ -308,6 +315,11 @@ class Daemon:
         sleep = time.sleep
         pipeline = self.pipeline
         listener = self.listener
+        ahead = self.cfg.runtime.tick_ahead_s
+        spin = self.cfg.runtime.spin_s
+        pipeline.save_after_tick = ahead > 0
+        arrived = listener.arrived
+        fed_rx: list[float] = []
         self.loop_thread_id = threading.get_native_id()
         t0 = clock()
         pipeline.t_start_s = t0
@@ -315,9 +327,33 @@ class Daemon:
         while True:
             k += 1
             t_tick = t0 + k * period
+            after: list[_Rx] = []  # received after t_tick: fed after its tick
             delay = t_tick - clock()
-            if delay > 0:
-                sleep(delay / self.time_scale)  # one clock_nanosleep; a signal or stop() is seen within a period
+            if delay > ahead:
+                # wake early: decode what is queued and compute the tick ahead (the cold first code after a long
+                # sleep runs here, not on the latency path); then wait for t_tick or a frame, whichever comes first
+                sleep((delay - ahead) / self.time_scale)
+                while True:  # until t_tick: decode what came in, (re)compute the tick ahead if an input changed
+                    arrived.clear()
+                    self._feed_until(listener.drain(), t_tick, after, fed_rx)
+                    delay = t_tick - clock()
+                    if delay <= 0:
+                        break
+                    pipeline.tick_ahead(t_tick)
+                    # wait for t_tick or a frame: block while far, busy-wait the last ``spin`` seconds (waking
+                    # from a blocking wait costs a cold start again; sleep(0) lets the reader have the GIL)
+                    while True:
+                        delay = t_tick - clock()
+                        if delay <= 0 or arrived.is_set():
+                            break
+                        if delay > spin:
+                            arrived.wait((delay - spin) / self.time_scale)
+                        else:
+                            sleep(0)
+                    if delay <= 0:
+                        break
+            elif delay > 0:
+                sleep(delay / self.time_scale)  # a signal or stop() is seen within a period
             if stop.is_set():
                 break
             late = clock() - t_tick
@@ -326,8 +362,7 @@ class Daemon:
             behind = int(late / period)
             frames = listener.drain()
             if behind <= 0:
-                for t_rx, msg in frames:
-                    self._feed(msg, t_rx)
+                self._feed_until(frames, t_tick, after, fed_rx)
             else:
                 # late (CPU stall): compute the missed ticks too, so the estimator keeps its regular sampling,
                 # but send only the newest frame (its counter shows the consumer how many were lost)
@@ -345,13 +380,30 @@ class Daemon:
                     pipeline.tick(t_j)
                 for t_rx, msg in frames[i:]:
                     self._feed(msg, t_rx)
+                    fed_rx.append(t_rx)
                 k += behind
                 t_tick = t0 + k * period
             res = pipeline.tick(t_tick)
             self.tick_t = t_tick
-            self.tick_rx = [t for t, _ in frames] if self.record_rx else None
+            if self.record_rx:
+                self.tick_rx, fed_rx = fed_rx, []
             self._send(res.frame, clock())
+            for t_rx, msg in after:  # the next tick's
+                self._feed(msg, t_rx)
+                if self.record_rx:
+                    fed_rx.append(t_rx)
             self._housekeeping(clock())
+
+    def _feed_until(self, frames: list[_Rx], t_s: float, later: list[_Rx], fed: list[float]) -> None:
+        """Feed the frames received at or before ``t_s`` (the tick samples those, as ``core.hold`` does); keep the
+        others in ``later``. With ``record_rx`` the receive times fed are added to ``fed``."""
+        for t_rx, msg in frames:
+            if t_rx <= t_s:
+                self._feed(msg, t_rx)
+                if self.record_rx:
+                    fed.append(t_rx)
+            else:
+                later.append((t_rx, msg))
 
     def _feed(self, msg: can.Message, t_rx: float) -> None:
         if msg.is_error_frame:
@@ -444,7 +496,8 @@ class Daemon:
             f"estimates {ps.estimates}, statuses [{statuses}], queue drops {self.listener.dropped}, "
             f"tx ok {self.stats.tx_ok} err {self.stats.tx_errors} enobufs {self.stats.tx_enobufs} "
             f"no-bus {self.stats.tx_no_bus}, reconnects {self.stats.reconnects}, bus-off {self.stats.bus_off_events}, "
-            f"wake-up late max {self.stats.wake_late_max_s * 1000:.1f} ms"
+            f"wake-up late max {self.stats.wake_late_max_s * 1000:.1f} ms, ticks ahead used {ps.ticks_ahead_used} "
+            f"redone {ps.ticks_ahead_redone} late {ps.ticks_ahead_late}"
         )
 
     def _log_bad_input(self, now: float) -> None:

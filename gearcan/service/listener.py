@@ -1,10 +1,11 @@
 """The receive side: a python-can Listener that only time-stamps and enqueues, into a bounded queue.
 
-``on_message_received`` runs in the Notifier's thread: it appends ``(t_rx, msg)`` or, when the queue holds
-``maxsize`` frames, drops the frame and counts it. ``t_rx`` is the receive time in the ``time.monotonic()`` base:
-the frame's own (kernel, wall-clock) timestamp moved to that base, t_rx = now - (time.time() - msg.timestamp), when
-it lies within the last second, else the time of the callback. So a Python stall does not age the inputs on a bus
-whose driver time-stamps frames, and NTP steps cannot hurt (both clocks are read at the same instant).
+``on_message_received`` runs in the Notifier's thread: it appends ``(t_rx, msg)`` and sets ``arrived``, or, when
+the queue holds ``maxsize`` frames, drops the frame and counts it. ``t_rx`` is the receive time in the
+``time.monotonic()`` base: the frame's own (kernel, wall-clock) timestamp moved to that base,
+t_rx = now - (time.time() - msg.timestamp), when it lies within the last second, else the time of the callback.
+So a Python stall does not age the inputs on a bus whose driver time-stamps frames, and NTP steps cannot hurt (both
+clocks are read at the same instant).
 
 ``on_error`` records the exception (so the Notifier thread never dies silently: a handled error keeps it running)
 and sleeps briefly, because python-can retries ``recv()`` at once and a removed interface would otherwise spin.
@@ -48,6 +49,7 @@ class QueueListener(can.Listener):
         clock: Callable[[], float] = time.monotonic,
         use_frame_timestamps: bool = True,
         time_scale: float = 1.0,
+        wake_keys: frozenset[int] | None = None,
     ) -> None:
         self.queue: deque[tuple[float, can.Message]] = deque()
         self.maxsize = maxsize
@@ -64,6 +66,10 @@ class QueueListener(can.Listener):
         self.last_error_errno: int | None = None
         self.last_error_t = -float("inf")
         self._lock = threading.Lock()
+        self.arrived = threading.Event()
+        """Set on every enqueued frame whose key (ID, | 1 << 31 if extended) is in ``wake_keys`` (all when None);
+        the loop clears it and waits on it while it has a tick computed ahead."""
+        self.wake_keys = wake_keys
 
     def on_message_received(self, msg: can.Message) -> None:
         if len(self.queue) >= self.maxsize:
@@ -77,6 +83,10 @@ class QueueListener(can.Listener):
                 self.frame_stamped += 1
         self.queue.append((now, msg))
         self.received += 1
+        if not self.arrived.is_set():
+            keys = self.wake_keys
+            if keys is None or (msg.arbitration_id | (1 << 31) if msg.is_extended_id else msg.arbitration_id) in keys:
+                self.arrived.set()
 
     def on_error(self, exc: Exception) -> None:
         with self._lock:

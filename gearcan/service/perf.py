@@ -49,6 +49,11 @@ class PerfResult:
     max_rate_fps: float = 0.0
     timer_baseline: dict[str, float] = field(default_factory=dict)
     cpu: dict[str, float] = field(default_factory=dict)
+    """Medians over ``cpu_runs`` (each figure its own median)."""
+    cpu_runs: list[dict[str, float]] = field(default_factory=list)
+    latency_tick_no_ahead_ms: dict[str, float] = field(default_factory=dict)
+    """tick deadline -> sent with ``NO_TICK_AHEAD`` (one wake-up per tick, everything computed at the tick)."""
+    cpu_no_ahead: dict[str, float] = field(default_factory=dict)
     cpu_relevant_only: dict[str, float] = field(default_factory=dict)
     """The same without the 2000 irrelevant frames/s: what Python sees behind SocketCAN's kernel filters."""
     machine: dict[str, Any] = field(default_factory=dict)
@@ -138,7 +143,7 @@ def _thread_cpu_s(tid: int) -> float:
 class _Session:
     """A daemon in a thread on a fresh virtual channel, plus a traffic bus."""
 
-    def __init__(self, config: Path, name: str, rt_priority: int = 0) -> None:
+    def __init__(self, config: Path, name: str, rt_priority: int = 0, runtime: dict[str, Any] | None = None) -> None:
         cfg = load_service_config(config)
         from dataclasses import replace
 
@@ -146,6 +151,8 @@ class _Session:
         cfg = replace(cfg, bus=replace(cfg.bus, interface="virtual", channel=channel))
         if rt_priority:
             cfg = replace(cfg, runtime=replace(cfg.runtime, realtime_priority=rt_priority))
+        if runtime:
+            cfg = replace(cfg, runtime=replace(cfg.runtime, **runtime))
         self.cfg = cfg
         self.gw = build_gateway(cfg)
         self.daemon = Daemon(self.gw, notifier=SdNotifier({}), flags=SignalFlags())
@@ -169,6 +176,10 @@ class _Session:
             if isinstance(r, threading.Thread):
                 return r.native_id
         return None
+
+
+NO_TICK_AHEAD: dict[str, Any] = {"tick_ahead_s": 0.0, "spin_s": 0.0}
+"""The loop without ``runtime.tick_ahead_s``/``spin_s``: the side-by-side comparison rows."""
 
 
 def _pct(values: list[float]) -> dict[str, float]:
@@ -247,10 +258,12 @@ def measure_compute(
     return _pct(cost[20:])
 
 
-def measure_latency(config: Path, duration_s: float, rt: int = 0) -> tuple[dict[str, float], dict[str, float]]:
+def measure_latency(
+    config: Path, duration_s: float, rt: int = 0, runtime: dict[str, Any] | None = None
+) -> tuple[dict[str, float], dict[str, float]]:
     tick_lat: list[float] = []
     rx_tx: list[float] = []
-    with _Session(config, "lat", rt) as s:
+    with _Session(config, "lat", rt, runtime) as s:
         d = s.daemon
         d.record_rx = True
 
@@ -300,9 +313,14 @@ def measure_rate(config: Path, fps: float, duration_s: float, rt: int = 0, allow
 
 
 def measure_cpu(
-    config: Path, duration_s: float, relevant_fps: float = 300, other_fps: float = 2000, rt: int = 0
+    config: Path,
+    duration_s: float,
+    relevant_fps: float = 300,
+    other_fps: float = 2000,
+    rt: int = 0,
+    runtime: dict[str, Any] | None = None,
 ) -> dict[str, float]:
-    with _Session(config, "cpu", rt) as s:
+    with _Session(config, "cpu", rt, runtime) as s:
         time.sleep(0.2)
         tids = [t for t in (s.daemon.loop_thread_id, s.reader_tid()) if t is not None]
         traffic = _Traffic(s.bus, s.cfg.dbc_files[0], relevant_fps=relevant_fps, other_fps=other_fps, rt=rt)
@@ -347,11 +365,14 @@ def run_perf(
     res.compute_tick_ms = measure_compute(config)
     res.compute_tick_after_sleep_ms = measure_compute(config, sleep_s=0.012, max_ticks=150 if quick else 500)
     rx_runs = []
-    for _ in range(repeat):
+    one_wake: list[dict[str, float]] = []
+    for _ in range(repeat):  # side by side: the configured loop, and the loop without the tick computed ahead
         tick_lat, rx_tx = measure_latency(config, 1.0 if quick else 5.0, rt)
         res.latency_runs.append(tick_lat)
         rx_runs.append(rx_tx)
+        one_wake.append(measure_latency(config, 1.0 if quick else 5.0, rt, NO_TICK_AHEAD)[0])
     res.latency_tick_ms, res.latency_rx_tx_ms = _median_of(res.latency_runs), _median_of(rx_runs)
+    res.latency_tick_no_ahead_ms = _median_of(one_wake)
     fps = 2000.0
     while fps <= max_rate:
         dur = 0.5 if quick else 2.0
@@ -365,8 +386,14 @@ def run_perf(
             break
         res.max_rate_fps = fps
         fps *= 2 if quick else 1.5
-    res.cpu = measure_cpu(config, 1.0 if quick else 5.0, rt=rt)
-    res.cpu_relevant_only = measure_cpu(config, 1.0 if quick else 5.0, other_fps=0, rt=rt)
+    dur = 1.0 if quick else 5.0
+    cpu_one_wake = []
+    for _ in range(repeat):
+        res.cpu_runs.append(measure_cpu(config, dur, rt=rt))
+        cpu_one_wake.append(measure_cpu(config, dur, rt=rt, runtime=NO_TICK_AHEAD))
+    res.cpu = _median_of(res.cpu_runs)
+    res.cpu_no_ahead = _median_of(cpu_one_wake)
+    res.cpu_relevant_only = _median_of([measure_cpu(config, dur, other_fps=0, rt=rt) for _ in range(repeat)])
     return res
 
 
@@ -406,6 +433,13 @@ def format_table(res: PerfResult) -> str:
             f"{res.cpu_relevant_only.get('total_pct', math.nan):.1f}",
             "",
         ),
+        (
+            "without the tick computed ahead (tick_ahead_s 0): deadline -> sent p50 / p99 [ms]; CPU [%]",
+            f"{res.latency_tick_no_ahead_ms.get('p50', math.nan):.3f} / "
+            f"{res.latency_tick_no_ahead_ms.get('p99', math.nan):.3f}; "
+            f"{res.cpu_no_ahead.get('total_pct', math.nan):.1f}",
+            "",
+        ),
     ]
     w = max(len(r[0]) for r in rows)
     lines = [f"{'measure':<{w}}  {'value':<28}  target", "-" * (w + 40)]
@@ -429,6 +463,8 @@ def format_table(res: PerfResult) -> str:
     lines.append(
         "tick deadline -> sent p99 per repetition [ms]: "
         + ", ".join(f"{r.get('p99', math.nan):.3f}" for r in res.latency_runs)
+        + "; CPU per repetition [%]: "
+        + ", ".join(f"{r.get('total_pct', math.nan):.1f}" for r in res.cpu_runs)
     )
     lines.append(f"machine: {res.machine}")
     return "\n".join(lines)

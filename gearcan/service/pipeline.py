@@ -24,6 +24,7 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import can
 
@@ -41,6 +42,7 @@ from gearcan.canio.signalmap import (
 from gearcan.config.service import INPUT_NAMES
 from gearcan.core.estimator import Estimator
 from gearcan.core.psi import reverse_psi
+from gearcan.core.state import restore_state, save_state
 from gearcan.core.types import Estimate, Validity
 
 log = logging.getLogger(__name__)
@@ -49,6 +51,10 @@ _N_INPUTS = len(INPUT_NAMES)
 _STATUS_OPTIONAL = (CLUTCH, WHEEL_DIRECTION, REVERSE_LIGHT)
 SHADOW_MAX_S = 5.0
 """After a reload the new estimator runs in the shadow until valid, at most this long, then takes over."""
+
+
+_Saved = tuple[Estimator, Any, Any, bool]
+"""The state a tick computed ahead restores: (estimator it belongs to, its state, the encoder's, reset pending)."""
 
 
 @dataclass
@@ -78,6 +84,12 @@ class PipelineStats:
     estimator_errors: int = 0
     status_counts: list[int] = field(default_factory=lambda: [0] * len(Status))
     reloads: int = 0
+    ticks_ahead_used: int = 0
+    """Ticks computed ahead (``tick_ahead``) and sent as computed."""
+    ticks_ahead_redone: int = 0
+    """Ticks computed ahead again before their time (a frame changed an input in between)."""
+    ticks_ahead_late: int = 0
+    """Ticks computed ahead whose inputs changed too late: computed again at their time, on the latency path."""
 
 
 class Pipeline:
@@ -113,6 +125,13 @@ class Pipeline:
         self._shadow_since = 0.0
         self._required = [s.index for s in decoder.specs if s.required]
         self._timeout = [s.timeout_s if s is not None else math.inf for s in self.specs]
+        self._input_rev = 0
+        """Counts feeds that changed a held value, receive time or bad-value time (invalidates a tick ahead)."""
+        self._ahead: tuple[float, int, TickResult, _Saved] | None = None
+        self.save_after_tick = False
+        """Save the state for the next ``tick_ahead`` at the end of each tick (warm caches) instead of at its start
+        (the daemon sets this when it computes ticks ahead)."""
+        self._saved: _Saved | None = None
 
     # --- input side ---------------------------------------------------------------------------------------------
     def feed(self, msg: can.Message, t_rx_s: float) -> int:
@@ -122,15 +141,18 @@ class Pipeline:
         dec = self.decoder
         updates = dec.decode(msg)
         if dec.bad_inputs:
+            self._input_rev += 1
             for _kind, idx in dec.bad_inputs:
                 self.t_bad[idx] = t_rx_s
         elif dec.frame_bad is not None and dec.frame_bad >= BadInput.SHORT_DLC:
             # a subscribed frame we could not read: all of its inputs are 'arriving but bad'
             key = msg.arbitration_id | (1 << 31) if msg.is_extended_id else msg.arbitration_id
+            self._input_rev += 1
             for spec in dec.specs:
                 if spec.key == key:
                     self.t_bad[spec.index] = t_rx_s
         if updates:
+            self._input_rev += 1
             st.frames_used += 1
             for idx, v in updates:
                 self.value[idx] = v
@@ -159,10 +181,66 @@ class Pipeline:
                 mask |= 1 << i
         return mask
 
+    def tick_ahead(self, t_s: float) -> None:
+        """Compute the tick at ``t_s`` before its time, from the inputs held so far (again if they changed).
+
+        The daemon calls this right after waking, so that the cold first run of the code after a long sleep is
+        off the latency path, and again when a frame came in before ``t_s``. The estimator's and encoder's state
+        are saved first (``core.state``; with ``save_after_tick``, at the end of the previous tick); ``tick(t_s)``
+        sends this result if no input changed since, and otherwise restores the state and computes again: the
+        output is the same as without ``tick_ahead``. Skipped while a reloaded estimator runs in the shadow.
+        """
+        if self._shadow is not None:
+            return
+        a = self._ahead
+        if a is not None:
+            if a[0] == t_s and a[1] == self._input_rev:
+                return
+            saved = a[3]
+            self._ahead = None
+            self._restore(saved)
+            self.stats.ticks_ahead_redone += 1
+        else:
+            saved = self._saved if self._saved is not None and self._saved[0] is self.estimator else self._save()
+        self._saved = None
+        self._ahead = (t_s, self._input_rev, self._compute(t_s), saved)
+
+    def _save(self) -> _Saved:
+        return (self.estimator, save_state(self.estimator), save_state(self.encoder), self._reset_pending)
+
+    def _restore(self, saved: _Saved) -> None:
+        restore_state(saved[1])
+        restore_state(saved[2])
+        self._reset_pending = saved[3]
+
     def tick(self, t_s: float) -> TickResult:
         """One observer period at tick time ``t_s``: always returns an output frame."""
+        ahead = self._ahead
+        if ahead is not None:
+            self._ahead = None
+            t_a, rev, res, saved = ahead
+            if t_a == t_s and rev == self._input_rev and self._shadow is None:
+                self.stats.ticks_ahead_used += 1
+                return self._commit(res)
+            self._restore(saved)
+            self.stats.ticks_ahead_late += 1
+        return self._commit(self._compute(t_s))
+
+    def _commit(self, res: TickResult) -> TickResult:
         st = self.stats
         st.ticks += 1
+        if res.estimate is not None:
+            st.estimates += 1
+        st.status_counts[res.status] += 1
+        self.last = res
+        if self.on_tick is not None:
+            self.on_tick(res)
+        if self.save_after_tick:
+            self._saved = self._save()
+        return res
+
+    def _compute(self, t_s: float) -> TickResult:
+        st = self.stats
         if self.t_start_s is None:
             self.t_start_s = t_s
         mask = self.timed_out_mask(t_s)
@@ -192,7 +270,6 @@ class Pipeline:
             try:
                 est = self.estimator.step(t_s, we, ww, te, cl, rev)
                 computed = True
-                st.estimates += 1
             except Exception:  # the core promises not to raise; a bug must still not stop the output
                 st.estimator_errors += 1
                 if st.estimator_errors <= 3 or st.estimator_errors % 1000 == 0:
@@ -216,12 +293,7 @@ class Pipeline:
             if status in (Status.VALID, Status.DEGRADED):  # location beyond the frame's range (gear > 8)
                 status = Status.FAULT
         frame = self.encoder.encode(gear, status, conf, sig, mask & 0xFF, computed)
-        st.status_counts[status] += 1
-        res = TickResult(t_s, status, gear, conf, est, mask, inputs, frame)
-        self.last = res
-        if self.on_tick is not None:
-            self.on_tick(res)
-        return res
+        return TickResult(t_s, status, gear, conf, est, mask, inputs, frame)
 
     def _reverse(self, mask: int) -> float:
         """The discrete output psi 'reverse' for the core (``core.psi.reverse_psi``) from the inputs not timed out."""
