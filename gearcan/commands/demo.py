@@ -16,6 +16,8 @@ HELP = "live demo: the plant plays the ECUs on a virtual bus, the gateway identi
 DEFAULT_MANEUVERS = ("paper-launch", "upshift-1-5", "downshift-5-1", "reverse-park")
 GAP_S = 0.5
 """Silence between two maneuvers (the ECUs 'restart': the gateway reports input timeout, then re-initialises)."""
+DEMO_TAIL_S = 0.3
+"""Output shown after the last input frame (long enough for the input timeout, 3 cycles of 20 ms, to show)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -137,6 +139,8 @@ def main(args: argparse.Namespace) -> int:
             if not sent_ticks:
                 continue
             t_sim = sent_ticks.popleft()[0]
+            if t_sim > t_end + DEMO_TAIL_S and not player.is_alive():
+                break  # the output never stops (cyclic); the demo does, once the inputs' timeout has shown
             sig = out_msg.decode(bytes(msg.data), decode_choices=False)
             received.append((t_sim, {k: int(v) for k, v in sig.items()}))
             if not args.quiet and t_sim >= next_line:

@@ -371,6 +371,7 @@ class Daemon:
                     k += behind - MAX_CATCHUP_TICKS
                     behind = MAX_CATCHUP_TICKS
                 self.stats.ticks_missed += behind
+                frames, after = after + frames, []  # in receive order, each before the tick that samples it
                 i = 0
                 for j in range(behind):
                     t_j = t0 + (k + j) * period

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from gearcan.cli import main as cli_main
+from gearcan.commands.demo import DEMO_TAIL_S
 from gearcan.service import perf
 
 
@@ -18,6 +19,11 @@ def test_demo_runs_and_prints_live_lines_and_a_summary(capsys) -> None:
     assert len(live) >= 10  # a line every 100 ms of simulated time
     assert any(" valid " in ln or "initialising" in ln for ln in live)
     assert "engagements" in out or "no engagement" in out
+    # it ends once the inputs have stopped (the output itself is cyclic and never stops): the last live line is
+    # at most the tail after the 3 s of input, and the summary counts about one frame per 12 ms tick of that
+    assert float(live[-1].split()[0]) <= 3.0 + DEMO_TAIL_S + 0.2
+    n_frames = int(out.split(" output frames")[0].rsplit(" ", 1)[-1])
+    assert n_frames <= (3.0 + DEMO_TAIL_S + 0.2) / 0.012
 
 
 def test_perf_pieces(tmp_path) -> None:
