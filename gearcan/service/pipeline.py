@@ -129,8 +129,8 @@ class Pipeline:
         """Counts feeds that changed a held value, receive time or bad-value time (invalidates a tick ahead)."""
         self._ahead: tuple[float, int, TickResult, _Saved] | None = None
         self.save_after_tick = False
-        """Save the state for the next ``tick_ahead`` at the end of each tick (warm caches) instead of at its start
-        (the daemon sets this when it computes ticks ahead)."""
+        """Save the state for the next ``tick_ahead`` at the end of each tick instead of at its start, moving the
+        save out of the cold start after the early wake-up (the daemon sets this when it computes ticks ahead)."""
         self._saved: _Saved | None = None
 
     # --- input side ---------------------------------------------------------------------------------------------
