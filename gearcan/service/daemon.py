@@ -316,9 +316,7 @@ class Daemon:
         pipeline = self.pipeline
         listener = self.listener
         ahead = self.cfg.runtime.tick_ahead_s
-        spin = self.cfg.runtime.spin_s
         pipeline.save_after_tick = ahead > 0
-        arrived = listener.arrived
         fed_rx: list[float] = []
         self.loop_thread_id = threading.get_native_id()
         t0 = clock()
@@ -330,28 +328,8 @@ class Daemon:
             after: list[_Rx] = []  # received after t_tick: fed after its tick
             delay = t_tick - clock()
             if delay > ahead:
-                # wake early: decode what is queued and compute the tick ahead (the cold first code after a long
-                # sleep runs here, not on the latency path); then wait for t_tick or a frame, whichever comes first
                 sleep((delay - ahead) / self.time_scale)
-                while True:  # until t_tick: decode what came in, (re)compute the tick ahead if an input changed
-                    arrived.clear()
-                    self._feed_until(listener.drain(), t_tick, after, fed_rx)
-                    delay = t_tick - clock()
-                    if delay <= 0:
-                        break
-                    pipeline.tick_ahead(t_tick)
-                    # wait for t_tick or a frame: block while far, busy-wait the last ``spin`` seconds (waking
-                    # from a blocking wait costs a cold start again; sleep(0) lets the reader have the GIL)
-                    while True:
-                        delay = t_tick - clock()
-                        if delay <= 0 or arrived.is_set():
-                            break
-                        if delay > spin:
-                            arrived.wait((delay - spin) / self.time_scale)
-                        else:
-                            sleep(0)
-                    if delay <= 0:
-                        break
+                self._ahead_of(t_tick, after, fed_rx)
             elif delay > 0:
                 sleep(delay / self.time_scale)  # a signal or stop() is seen within a period
             if stop.is_set():
@@ -394,6 +372,32 @@ class Daemon:
                 if self.record_rx:
                     fed_rx.append(t_rx)
             self._housekeeping(clock())
+
+    def _ahead_of(self, t_tick: float, after: list[_Rx], fed_rx: list[float]) -> None:
+        """Woken early: until ``t_tick``, decode what came in and (re)compute the tick ahead when an input changed.
+
+        The cold first code after the long sleep runs here, not on the latency path. Waits for t_tick or a frame,
+        whichever comes first: blocking while far, busy-waiting the last ``runtime.spin_s`` (waking from a blocking
+        wait costs a cold start again; ``sleep(0)`` lets the reader thread have the GIL).
+        """
+        clock, arrived, ts = self.clock, self.listener.arrived, self.time_scale
+        spin = self.cfg.runtime.spin_s
+        while True:
+            arrived.clear()
+            self._feed_until(self.listener.drain(), t_tick, after, fed_rx)
+            if t_tick - clock() <= 0:
+                return
+            self.pipeline.tick_ahead(t_tick)
+            while True:
+                delay = t_tick - clock()
+                if delay <= 0:
+                    return
+                if arrived.is_set():
+                    break
+                if delay > spin:
+                    arrived.wait((delay - spin) / ts)
+                else:
+                    time.sleep(0)
 
     def _feed_until(self, frames: list[_Rx], t_s: float, later: list[_Rx], fed: list[float]) -> None:
         """Feed the frames received at or before ``t_s`` (the tick samples those, as ``core.hold`` does); keep the

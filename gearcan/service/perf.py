@@ -366,11 +366,12 @@ def run_perf(
     res.compute_tick_after_sleep_ms = measure_compute(config, sleep_s=0.012, max_ticks=150 if quick else 500)
     rx_runs = []
     one_wake: list[dict[str, float]] = []
+    run_s = 1.0 if quick else 5.0  # one latency or CPU run
     for _ in range(repeat):  # side by side: the configured loop, and the loop without the tick computed ahead
-        tick_lat, rx_tx = measure_latency(config, 1.0 if quick else 5.0, rt)
+        tick_lat, rx_tx = measure_latency(config, run_s, rt)
         res.latency_runs.append(tick_lat)
         rx_runs.append(rx_tx)
-        one_wake.append(measure_latency(config, 1.0 if quick else 5.0, rt, NO_TICK_AHEAD)[0])
+        one_wake.append(measure_latency(config, run_s, rt, NO_TICK_AHEAD)[0])
     res.latency_tick_ms, res.latency_rx_tx_ms = _median_of(res.latency_runs), _median_of(rx_runs)
     res.latency_tick_no_ahead_ms = _median_of(one_wake)
     fps = 2000.0
@@ -386,14 +387,13 @@ def run_perf(
             break
         res.max_rate_fps = fps
         fps *= 2 if quick else 1.5
-    dur = 1.0 if quick else 5.0
     cpu_one_wake = []
     for _ in range(repeat):
-        res.cpu_runs.append(measure_cpu(config, dur, rt=rt))
-        cpu_one_wake.append(measure_cpu(config, dur, rt=rt, runtime=NO_TICK_AHEAD))
+        res.cpu_runs.append(measure_cpu(config, run_s, rt=rt))
+        cpu_one_wake.append(measure_cpu(config, run_s, rt=rt, runtime=NO_TICK_AHEAD))
     res.cpu = _median_of(res.cpu_runs)
     res.cpu_no_ahead = _median_of(cpu_one_wake)
-    res.cpu_relevant_only = _median_of([measure_cpu(config, dur, other_fps=0, rt=rt) for _ in range(repeat)])
+    res.cpu_relevant_only = _median_of([measure_cpu(config, run_s, other_fps=0, rt=rt) for _ in range(repeat)])
     return res
 
 
