@@ -8,7 +8,9 @@
 2. Highest sustained input rate with 90 % irrelevant IDs: rates go up until a tick is missed or a relevant frame is
    lost (queue drop or not decoded). The sender thread shares the machine; on the virtual bus python-can filters in
    software in the reader thread (SocketCAN filters in the kernel).
-3. CPU of the gateway's threads (main loop + reader), from /proc, at ~300 relevant + 2000 irrelevant frames/s.
+3. CPU of the gateway's threads (main loop + reader), from /proc, at ~300 relevant + 2000 irrelevant frames/s;
+   beside it the floor: the same traffic into a python-can Notifier whose listener only appends, and a loop with
+   the daemon's wake-ups that computes nothing (what the machine charges before gearcan does any work).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import math
 import os
 import threading
 import time
+from collections import deque
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,6 +59,8 @@ class PerfResult:
     cpu_no_ahead: dict[str, float] = field(default_factory=dict)
     cpu_relevant_only: dict[str, float] = field(default_factory=dict)
     """The same without the 2000 irrelevant frames/s: what Python sees behind SocketCAN's kernel filters."""
+    cpu_floor: dict[str, float] = field(default_factory=dict)
+    """The same traffic and wake-ups with no gateway work (``measure_cpu_floor``): python-can's reader and the OS."""
     machine: dict[str, Any] = field(default_factory=dict)
 
 
@@ -344,6 +349,89 @@ def measure_cpu(
         }
 
 
+def measure_cpu_floor(
+    config: Path,
+    duration_s: float,
+    relevant_fps: float = 300,
+    other_fps: float = 2000,
+    rt: int = 0,
+) -> dict[str, float]:
+    """``measure_cpu`` of a gateway that does nothing: a python-can Notifier on the same filters whose listener only
+    appends to a deque, and a loop thread that wakes as the daemon's does (``runtime.tick_ahead_s`` before each
+    12 ms tick and at it) and computes nothing. What this machine charges for the traffic and the wake-ups alone."""
+    cfg = load_service_config(config)
+    gw = build_gateway(cfg)
+    filters = gw.pipeline.decoder.can_filters()
+    channel = f"gearcan-perf-floor-{os.getpid()}-{time.monotonic_ns()}"
+    period, ahead = gw.encoder.spec.period_s, cfg.runtime.tick_ahead_s
+    stop = threading.Event()
+    ids: dict[str, int] = {}
+    ready = threading.Event()
+
+    def loop() -> None:
+        if rt:
+            try:  # the Notifier's thread, started from here, inherits the policy (as in the daemon)
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt))
+            except OSError:
+                pass
+        bus = can.Bus(interface="virtual", channel=channel, ignore_config=True, can_filters=filters)
+        queue: deque[can.Message] = deque(maxlen=cfg.runtime.queue_size)
+
+        class _Append(can.Listener):
+            def on_message_received(self, msg: can.Message) -> None:
+                queue.append(msg)
+                ids["received"] = ids.get("received", 0) + 1
+
+        notifier = can.Notifier(bus, [_Append()], timeout=1.0)
+        readers = [r for r in getattr(notifier, "_readers", []) if isinstance(r, threading.Thread)]
+        ids["loop"] = threading.get_native_id()
+        if readers:
+            ids["reader"] = readers[0].native_id or 0
+        ready.set()
+        t0 = time.monotonic()
+        k = 0
+        while not stop.is_set():
+            k += 1
+            t_tick = t0 + k * period
+            for due in (t_tick - ahead, t_tick) if ahead > 0 else (t_tick,):
+                d = due - time.monotonic()
+                if d > 0:
+                    time.sleep(d)
+            queue.clear()
+        notifier.stop()
+        bus.shutdown()
+
+    th = threading.Thread(target=loop, daemon=True)
+    th.start()
+    ready.wait(5)
+    tx = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+    try:
+        traffic = _Traffic(tx, cfg.dbc_files[0], relevant_fps=relevant_fps, other_fps=other_fps, rt=rt)
+        traffic.start()
+        time.sleep(0.3)
+        tids = [ids.get("loop", 0), ids.get("reader", 0)]
+        c0 = [_thread_cpu_s(t) for t in tids]
+        t0 = time.monotonic()
+        time.sleep(duration_s)
+        c1 = [_thread_cpu_s(t) for t in tids]
+        wall = time.monotonic() - t0
+        traffic.stop_event.set()
+        traffic.join(2)
+    finally:
+        stop.set()
+        th.join(3)
+        tx.shutdown()
+    loop_pct, reader_pct = (100 * (b - a) / wall for a, b in zip(c0, c1, strict=True))
+    return {
+        "loop_pct": loop_pct,
+        "reader_pct": reader_pct,
+        "total_pct": loop_pct + reader_pct,
+        "received": float(ids.get("received", 0)),
+        "sent_relevant": float(traffic.sent_relevant),
+        "sent_other": float(traffic.sent_other),
+    }
+
+
 def _median_of(runs: list[dict[str, float]]) -> dict[str, float]:
     keys = set.intersection(*(set(r) for r in runs)) if runs else set()
     return {k: float(np.median([r[k] for r in runs])) for k in sorted(keys)}
@@ -387,12 +475,14 @@ def run_perf(
             break
         res.max_rate_fps = fps
         fps *= 2 if quick else 1.5
-    cpu_one_wake = []
+    cpu_one_wake, floor = [], []
     for _ in range(repeat):
         res.cpu_runs.append(measure_cpu(config, run_s, rt=rt))
         cpu_one_wake.append(measure_cpu(config, run_s, rt=rt, runtime=NO_TICK_AHEAD))
+        floor.append(measure_cpu_floor(config, run_s, rt=rt))
     res.cpu = _median_of(res.cpu_runs)
     res.cpu_no_ahead = _median_of(cpu_one_wake)
+    res.cpu_floor = _median_of(floor)
     res.cpu_relevant_only = _median_of([measure_cpu(config, run_s, other_fps=0, rt=rt) for _ in range(repeat)])
     return res
 
@@ -431,6 +521,12 @@ def format_table(res: PerfResult) -> str:
         (
             "  the same, only the 300 relevant frames/s (kernel filters) [%]",
             f"{res.cpu_relevant_only.get('total_pct', math.nan):.1f}",
+            "",
+        ),
+        (
+            "  the same traffic and wake-ups with no gateway work (python-can reader + OS) [%]",
+            f"{res.cpu_floor.get('total_pct', math.nan):.1f} (loop {res.cpu_floor.get('loop_pct', math.nan):.1f}, "
+            f"reader {res.cpu_floor.get('reader_pct', math.nan):.1f})",
             "",
         ),
         (

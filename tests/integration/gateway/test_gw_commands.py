@@ -33,3 +33,12 @@ def test_perf_pieces(tmp_path) -> None:
     table = perf.format_table(res)
     assert "compute per tick" in table and "max sustained input rate" in table
     assert json.loads(json.dumps(perf.as_dict(res)))["compute_tick_ms"]["n"] == c["n"]
+
+
+def test_perf_cpu_floor_receives_only_the_subscribed_frames() -> None:
+    f = perf.measure_cpu_floor(perf.DEFAULT_CONFIG, 0.5, relevant_fps=200, other_fps=400)
+    assert f["sent_relevant"] > 50 and f["sent_other"] > 100
+    # the floor's reader runs on the gateway's receive filters: the relevant frames (the last few may still be
+    # queued when it stops), none of the others
+    assert 0.9 * f["sent_relevant"] <= f["received"] <= f["sent_relevant"]
+    assert f["loop_pct"] >= 0 and f["reader_pct"] >= 0 and f["total_pct"] == f["loop_pct"] + f["reader_pct"]
