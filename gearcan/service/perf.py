@@ -365,7 +365,8 @@ def measure_cpu_floor(
     channel = f"gearcan-perf-floor-{os.getpid()}-{time.monotonic_ns()}"
     period, ahead = gw.encoder.spec.period_s, cfg.runtime.tick_ahead_s
     stop = threading.Event()
-    ids: dict[str, int] = {}
+    ids: dict[str, int] = {}  # native thread ids of the loop and the reader
+    received = [0]
     ready = threading.Event()
 
     def loop() -> None:
@@ -380,7 +381,7 @@ def measure_cpu_floor(
         class _Append(can.Listener):
             def on_message_received(self, msg: can.Message) -> None:
                 queue.append(msg)
-                ids["received"] = ids.get("received", 0) + 1
+                received[0] += 1
 
         notifier = can.Notifier(bus, [_Append()], timeout=1.0)
         readers = [r for r in getattr(notifier, "_readers", []) if isinstance(r, threading.Thread)]
@@ -426,7 +427,7 @@ def measure_cpu_floor(
         "loop_pct": loop_pct,
         "reader_pct": reader_pct,
         "total_pct": loop_pct + reader_pct,
-        "received": float(ids.get("received", 0)),
+        "received": float(received[0]),
         "sent_relevant": float(traffic.sent_relevant),
         "sent_other": float(traffic.sent_other),
     }
