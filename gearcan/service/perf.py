@@ -404,10 +404,11 @@ def measure_cpu_floor(
 
     th = threading.Thread(target=loop, daemon=True)
     th.start()
-    ready.wait(5)
+    if not ready.wait(5):
+        raise RuntimeError("perf: the floor's reader did not start")
     tx = can.Bus(interface="virtual", channel=channel, ignore_config=True)
+    traffic = _Traffic(tx, cfg.dbc_files[0], relevant_fps=relevant_fps, other_fps=other_fps, rt=rt)
     try:
-        traffic = _Traffic(tx, cfg.dbc_files[0], relevant_fps=relevant_fps, other_fps=other_fps, rt=rt)
         traffic.start()
         time.sleep(0.3)
         tids = [ids.get("loop", 0), ids.get("reader", 0)]
