@@ -8,7 +8,6 @@ Relative paths are resolved against the folder of the config file. Schema: see `
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,110 +17,7 @@ import yaml
 
 from gearcan.errors import ConfigError
 
-_REQUIRED = object()
-
-# --- small key-path validation helpers (self-contained; gearcan.config.validate may supersede them) -------------
-
-
-def _describe(value: Any) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-class _Node:
-    """A mapping being validated: every read names its key path; ``done()`` rejects keys nobody read."""
-
-    def __init__(self, data: Any, path: str, source: str, int_keys: bool = False) -> None:
-        if not isinstance(data, Mapping):
-            raise ConfigError(path or "(top level)", f"{_describe(data)} is not a mapping", source)
-        for key in data:
-            if not isinstance(key, str) and not (int_keys and isinstance(key, int) and not isinstance(key, bool)):
-                raise ConfigError(path or "(top level)", f"key {_describe(key)} is not a string", source)
-        self.data = data
-        self.path = path
-        self.source = source
-        self._used: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self.path}.{name}" if self.path else name
-
-    def error(self, name: str, message: str) -> ConfigError:
-        return ConfigError(self.key(name), message, self.source)
-
-    def has(self, name: str) -> bool:
-        return name in self.data and self.data[name] is not None
-
-    def raw(self, name: str, default: Any = _REQUIRED) -> Any:
-        self._used.add(name)
-        if name not in self.data or self.data[name] is None:
-            if default is _REQUIRED:
-                raise self.error(name, "is required")
-            return default
-        return self.data[name]
-
-    def str(self, name: str, default: Any = _REQUIRED, choices: tuple[str, ...] | None = None) -> Any:
-        value = self.raw(name, default)
-        if value is default and default is not _REQUIRED:
-            return value
-        if not isinstance(value, str):
-            raise self.error(name, f"{_describe(value)} is not a string")
-        if choices is not None and value not in choices:
-            raise self.error(name, f"{_describe(value)} is not one of {', '.join(choices)}")
-        return value
-
-    def bool(self, name: str, default: Any = _REQUIRED) -> Any:
-        value = self.raw(name, default)
-        if value is default and default is not _REQUIRED:
-            return value
-        if not isinstance(value, bool):
-            raise self.error(name, f"{_describe(value)} is not true or false")
-        return value
-
-    def int(self, name: str, default: Any = _REQUIRED, lo: int | None = None, hi: int | None = None) -> Any:
-        value = self.raw(name, default)
-        if value is default and default is not _REQUIRED:
-            return value
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(name, f"{_describe(value)} is not an integer")
-        if (lo is not None and value < lo) or (hi is not None and value > hi):
-            raise self.error(
-                name, f"{value} is not in [{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
-            )
-        return value
-
-    def float(
-        self, name: str, default: Any = _REQUIRED, lo: float | None = None, hi: float | None = None, lo_open=False
-    ) -> Any:
-        value = self.raw(name, default)
-        if value is default and default is not _REQUIRED:
-            return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise self.error(name, f"{_describe(value)} is not a finite number")
-        if lo is not None and (value <= lo if lo_open else value < lo):
-            raise self.error(name, f"{value} is not {'>' if lo_open else '>='} {lo}")
-        if hi is not None and value > hi:
-            raise self.error(name, f"{value} is not <= {hi}")
-        return float(value)
-
-    def node(self, name: str, required: bool = False, int_keys: bool = False) -> _Node | None:
-        value = self.raw(name, _REQUIRED if required else None)
-        if value is None:
-            return None
-        return _Node(value, self.key(name), self.source, int_keys)
-
-    def list(self, name: str, default: Any = _REQUIRED) -> Any:
-        value = self.raw(name, default)
-        if value is default and default is not _REQUIRED:
-            return value
-        if not isinstance(value, list):
-            raise self.error(name, f"{_describe(value)} is not a list")
-        return value
-
-    def done(self) -> None:
-        unknown = [k for k in self.data if k not in self._used]
-        if unknown:
-            raise self.error(unknown[0], f"unknown key (expected one of: {', '.join(sorted(self._used))})")
-
+from .validate import _REQUIRED, Node, _describe
 
 # --- the schema --------------------------------------------------------------------------------------------------
 
@@ -317,7 +213,7 @@ class ServiceConfig:
 # --- parsing -------------------------------------------------------------------------------------------------------
 
 
-def _path(node: _Node, name: str, base: Path, must_exist: bool = True) -> Path:
+def _path(node: Node, name: str, base: Path, must_exist: bool = True) -> Path:
     text = node.str(name)
     p = Path(text).expanduser()
     if not p.is_absolute():
@@ -327,7 +223,7 @@ def _path(node: _Node, name: str, base: Path, must_exist: bool = True) -> Path:
     return p
 
 
-def _ref(node: _Node, name: str, default: Any = _REQUIRED) -> Any:
+def _ref(node: Node, name: str, default: Any = _REQUIRED) -> Any:
     text = node.str(name, default)
     if text is default and default is not _REQUIRED:
         return text
@@ -336,7 +232,7 @@ def _ref(node: _Node, name: str, default: Any = _REQUIRED) -> Any:
     return SignalRef.parse(text)
 
 
-def _parse_bus(node: _Node) -> BusConfig:
+def _parse_bus(node: Node) -> BusConfig:
     channel = node.raw("channel", None)
     if channel is not None and (isinstance(channel, bool) or not isinstance(channel, (str, int))):
         raise node.error("channel", f"{_describe(channel)} is not a string or integer")
@@ -360,7 +256,7 @@ def _parse_bus(node: _Node) -> BusConfig:
     return cfg
 
 
-def _parse_user_signal(node: _Node) -> UserSignal:
+def _parse_user_signal(node: Node) -> UserSignal:
     has_start = node.has("start_bit")
     has_byte = node.has("byte") or node.has("bit")
     if has_start == has_byte:
@@ -391,7 +287,7 @@ def _parse_user_signal(node: _Node) -> UserSignal:
     return sig
 
 
-def _parse_values(node: _Node, name: str, default: dict[int, float], allowed: tuple[float, ...] | None) -> Any:
+def _parse_values(node: Node, name: str, default: dict[int, float], allowed: tuple[float, ...] | None) -> Any:
     sub = node.node(name, int_keys=True)
     if sub is None:
         return tuple(sorted(default.items()))
@@ -421,7 +317,7 @@ def _parse_values(node: _Node, name: str, default: dict[int, float], allowed: tu
     return tuple(sorted(result.items()))
 
 
-def _parse_input(node: _Node, name: str) -> InputConfig:
+def _parse_input(node: Node, name: str) -> InputConfig:
     kw: dict[str, Any] = {"name": name}
     if name == "wheel_speed":
         combine = node.str("combine", "driven_axle", COMBINE_MODES)
@@ -498,7 +394,7 @@ def parse_service_config(data: Any, source: Path) -> ServiceConfig:
     """Validate a parsed YAML document (``source`` names the file in errors and anchors relative paths)."""
     src = source.name
     base = source.parent
-    root = _Node(data, "", src)
+    root = Node(data, "", src)
     bus_node = root.node("bus", required=True)
     assert bus_node is not None
     bus = _parse_bus(bus_node)
@@ -510,12 +406,12 @@ def parse_service_config(data: Any, source: Path) -> ServiceConfig:
         raise root.error("dbc", f"{_describe(dbc_raw)} is not a file name or a non-empty list of file names")
     dbc_files = []
     for i, item in enumerate(dbc_raw):
-        holder = _Node({f"dbc[{i}]": item}, "", src)
+        holder = Node({f"dbc[{i}]": item}, "", src)
         dbc_files.append(_path(holder, f"dbc[{i}]", base))
 
     user_signals = []
     for i, item in enumerate(root.list("user_signals", [])):
-        user_signals.append(_parse_user_signal(_Node(item, f"user_signals[{i}]", src)))
+        user_signals.append(_parse_user_signal(Node(item, f"user_signals[{i}]", src)))
     names = [s.name for s in user_signals]
     for i, n in enumerate(names):
         if names.index(n) != i:

@@ -1,18 +1,25 @@
-"""Key-path validation of YAML mappings: read typed values, reject unknown keys, name the path in every error."""
+"""Owns the one YAML key-path validator, :class:`Node` (gateway and vehicle configs), and :func:`load_yaml`.
+
+A :class:`Node` wraps a mapping at a key path (e.g. ``"estimator.tuning"``) of a file: each typed read
+(``str``, ``bool``, ``int``, ``float``, ``floats``, ``list``, ``node``) names the full key path and the offending
+value in its :class:`ConfigError`, and ``done()`` rejects keys nobody read. A key whose value is null counts as
+missing (``has`` is false, the default applies).
+"""
 
 from __future__ import annotations
 
+import builtins
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 import yaml
 
 from gearcan.errors import ConfigError
 
-T = TypeVar("T")
-_MISSING: Any = object()
+_REQUIRED: Any = object()
+"""Default of the readers: the key must be present (and not null)."""
 
 
 def load_yaml(path: str | Path) -> Any:
@@ -30,103 +37,135 @@ def load_yaml(path: str | Path) -> Any:
         raise ConfigError("", f"{where}invalid YAML ({getattr(exc, 'problem', exc)})", source=str(p)) from exc
 
 
-def _type_name(t: Any) -> str:
-    names = {
-        bool: "a boolean",
-        int: "an integer",
-        float: "a number",
-        str: "a string",
-        list: "a list",
-        dict: "a mapping",
-    }
-    return names.get(t, getattr(t, "__name__", str(t)))
+def _describe(value: Any) -> str:
+    """``repr(value)``, shortened to 60 characters for error messages."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _is_number(value: Any) -> bool:
+    """A finite int or float (bools are not numbers here)."""
+    return not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
 
 
 class Node:
-    """A mapping being validated at ``path`` (e.g. ``"estimator.tuning"``) of file ``source``."""
+    """A mapping being validated: every read names its key path; ``done()`` rejects keys nobody read."""
 
-    def __init__(self, data: Any, path: str = "", source: str | None = None) -> None:
-        if data is None:
-            data = {}
+    def __init__(
+        self, data: Any, path: builtins.str = "", source: builtins.str | None = None, int_keys: builtins.bool = False
+    ) -> None:
         if not isinstance(data, Mapping):
-            raise ConfigError(path or "(top level)", f"{data!r} is not a mapping", source)
-        self.data: Mapping[str, Any] = data
+            raise ConfigError(path or "(top level)", f"{_describe(data)} is not a mapping", source)
+        for key in data:
+            if not isinstance(key, str) and not (int_keys and isinstance(key, int) and not isinstance(key, bool)):
+                raise ConfigError(path or "(top level)", f"key {_describe(key)} is not a string", source)
+        self.data: Mapping[Any, Any] = data
         self.path = path
         self.source = source
-        self._used: set[str] = set()
+        self._used: set[Any] = set()
 
-    def key(self, name: str) -> str:
+    def key(self, name: builtins.str) -> builtins.str:
         return f"{self.path}.{name}" if self.path else name
 
-    def error(self, name: str, message: str) -> ConfigError:
+    def error(self, name: builtins.str, message: builtins.str) -> ConfigError:
         return ConfigError(self.key(name), message, self.source)
 
-    def has(self, name: str) -> bool:
-        return name in self.data
+    def has(self, name: builtins.str) -> builtins.bool:
+        return name in self.data and self.data[name] is not None
 
-    def raw(self, name: str, default: Any = _MISSING) -> Any:
+    def raw(self, name: builtins.str, default: Any = _REQUIRED) -> Any:
         self._used.add(name)
-        if name not in self.data:
-            if default is _MISSING:
+        if name not in self.data or self.data[name] is None:
+            if default is _REQUIRED:
                 raise self.error(name, "is required")
             return default
         return self.data[name]
 
-    def get(
-        self, name: str, typ: type[T], default: Any = _MISSING, check: Callable[[T], str | None] | None = None
-    ) -> T:
-        """A scalar of type ``typ`` (int accepted for float); ``check`` returns an error text or None."""
+    def str(self, name: builtins.str, default: Any = _REQUIRED, choices: tuple[builtins.str, ...] | None = None) -> Any:
         value = self.raw(name, default)
-        if value is default and default is not _MISSING:
-            return value  # type: ignore[no-any-return]
-        ok = isinstance(value, typ) and not (typ is int and isinstance(value, bool))
-        if typ is float and isinstance(value, int) and not isinstance(value, bool):
-            value, ok = float(value), True
-        if typ is float and ok and not math.isfinite(value):
-            ok = False
-        if not ok:
-            raise self.error(name, f"{value!r} is not {_type_name(typ)}")
-        if check is not None:
-            problem = check(value)
-            if problem:
-                raise self.error(name, f"{value!r} {problem}")
-        return value  # type: ignore[no-any-return]
+        if value is default and default is not _REQUIRED:
+            return value
+        if not isinstance(value, str):
+            raise self.error(name, f"{_describe(value)} is not a string")
+        if choices is not None and value not in choices:
+            raise self.error(name, f"{_describe(value)} is not one of {', '.join(choices)}")
+        return value
 
-    def floats(self, name: str, default: Any = _MISSING, length: int | None = None) -> tuple[float, ...]:
+    def bool(self, name: builtins.str, default: Any = _REQUIRED) -> Any:
         value = self.raw(name, default)
-        if value is default and default is not _MISSING:
-            return tuple(value) if value is not None else value  # type: ignore[no-any-return]
-        if not isinstance(value, list) or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
-        ):
-            raise self.error(name, f"{value!r} is not a list of numbers")
+        if value is default and default is not _REQUIRED:
+            return value
+        if not isinstance(value, bool):
+            raise self.error(name, f"{_describe(value)} is not true or false")
+        return value
+
+    def int(
+        self,
+        name: builtins.str,
+        default: Any = _REQUIRED,
+        lo: builtins.int | None = None,
+        hi: builtins.int | None = None,
+    ) -> Any:
+        value = self.raw(name, default)
+        if value is default and default is not _REQUIRED:
+            return value
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.error(name, f"{_describe(value)} is not an integer")
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            raise self.error(
+                name, f"{value} is not in [{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
+            )
+        return value
+
+    def float(
+        self,
+        name: builtins.str,
+        default: Any = _REQUIRED,
+        lo: builtins.float | None = None,
+        hi: builtins.float | None = None,
+        lo_open: builtins.bool = False,
+    ) -> Any:
+        """A finite number (int accepted, returned as float), checked against ``lo`` (exclusive if ``lo_open``)
+        and ``hi``."""
+        value = self.raw(name, default)
+        if value is default and default is not _REQUIRED:
+            return value
+        if not _is_number(value):
+            raise self.error(name, f"{_describe(value)} is not a finite number")
+        if lo is not None and (value <= lo if lo_open else value < lo):
+            raise self.error(name, f"{value} is not {'>' if lo_open else '>='} {lo}")
+        if hi is not None and value > hi:
+            raise self.error(name, f"{value} is not <= {hi}")
+        return builtins.float(value)
+
+    def floats(self, name: builtins.str, default: Any = _REQUIRED, length: builtins.int | None = None) -> Any:
+        """A list of finite numbers (of ``length`` values, when given) as a tuple of floats."""
+        value = self.raw(name, default)
+        if value is default and default is not _REQUIRED:
+            return tuple(value) if value is not None else value
+        if not isinstance(value, list) or not all(_is_number(v) for v in value):
+            raise self.error(name, f"{_describe(value)} is not a list of numbers")
         if length is not None and len(value) != length:
-            raise self.error(name, f"{value!r} must have {length} values")
-        return tuple(float(v) for v in value)
+            raise self.error(name, f"{_describe(value)} must have {length} values")
+        return tuple(builtins.float(v) for v in value)
 
-    def child(self, name: str, default: Any = _MISSING) -> Node:
-        value = self.raw(name, {} if default is _MISSING else default)
-        if value is None and default is not _MISSING:
-            value = {}
-        return Node(value, self.key(name), self.source)
+    def node(self, name: builtins.str, required: builtins.bool = False, int_keys: builtins.bool = False) -> Node | None:
+        """The sub-mapping ``name``; None when it is missing or null (unless ``required``)."""
+        value = self.raw(name, _REQUIRED if required else None)
+        if value is None:
+            return None
+        return Node(value, self.key(name), self.source, int_keys)
 
-    def finish(self) -> None:
+    def list(self, name: builtins.str, default: Any = _REQUIRED) -> Any:
+        value = self.raw(name, default)
+        if value is default and default is not _REQUIRED:
+            return value
+        if not isinstance(value, list):
+            raise self.error(name, f"{_describe(value)} is not a list")
+        return value
+
+    def done(self) -> None:
         """Reject keys that were never read."""
         unknown = [k for k in self.data if k not in self._used]
         if unknown:
-            raise self.error(str(unknown[0]), f"unknown key (known here: {', '.join(sorted(self._used)) or 'none'})")
-
-
-def positive(v: float) -> str | None:
-    return None if v > 0 else "must be > 0"
-
-
-def non_negative(v: float) -> str | None:
-    return None if v >= 0 else "must be >= 0"
-
-
-def one_of(*choices: str) -> Callable[[str], str | None]:
-    def check(v: str) -> str | None:
-        return None if v in choices else f"is not one of {', '.join(choices)}"
-
-    return check
+            raise self.error(unknown[0], f"unknown key (expected one of: {', '.join(sorted(self._used))})")

@@ -24,72 +24,79 @@ from gearcan.core.types import R
 from gearcan.core.vehicle import GearParams, Vehicle
 from gearcan.errors import ConfigError
 
-from .validate import Node, load_yaml, non_negative, positive
+from .validate import Node, load_yaml
+
+
+def _section(parent: Node, name: str) -> Node:
+    """The sub-mapping ``name``; a missing or null section reads as empty (its required keys then report
+    their own path, e.g. ``engine.j_e_kgm2: is required``)."""
+    return parent.node(name) or Node({}, parent.key(name), parent.source)
 
 
 def vehicle_from_mapping(data: Any, source: str | None = None, path: str = "") -> Vehicle:
-    root = Node(data, path, source)
-    name = root.get("name", str, default="vehicle")
-    eng = root.child("engine")
-    j_e = eng.get("j_e_kgm2", float, check=positive)
-    b_e = eng.get("b_e_Nms_rad", float, default=0.02, check=non_negative)
-    eng.finish()
-    veh = root.child("vehicle")
-    r = veh.get("tire_radius_m", float, check=positive)
+    root = Node({} if data is None else data, path, source)
+    name = root.str("name", "vehicle")
+    eng = _section(root, "engine")
+    j_e = eng.float("j_e_kgm2", lo=0.0, lo_open=True)
+    b_e = eng.float("b_e_Nms_rad", 0.02, lo=0.0)
+    eng.done()
+    veh = _section(root, "vehicle")
+    r = veh.float("tire_radius_m", lo=0.0, lo_open=True)
     if veh.has("j_w_kgm2"):
-        j_w = veh.get("j_w_kgm2", float, check=positive)
+        j_w = veh.float("j_w_kgm2", lo=0.0, lo_open=True)
         veh.raw("mass_kg", None)
         veh.raw("wheel_inertia_kgm2", None)
     else:
-        m = veh.get("mass_kg", float, check=positive)
-        jwh = veh.get("wheel_inertia_kgm2", float, default=3.0, check=non_negative)
+        m = veh.float("mass_kg", lo=0.0, lo_open=True)
+        jwh = veh.float("wheel_inertia_kgm2", 3.0, lo=0.0)
         j_w = m * r * r + jwh
-    b_w = veh.get("b_w_Nms_rad", float, default=1.0, check=non_negative)
-    veh.finish()
+    b_w = veh.float("b_w_Nms_rad", 1.0, lo=0.0)
+    veh.done()
 
-    gb = root.child("gearbox")
-    signed = gb.get("reverse_signed", bool, default=False)
+    gb = _section(root, "gearbox")
+    signed = gb.bool("reverse_signed", False)
     if gb.has("taus"):
         taus = list(gb.floats("taus"))
-        rev = gb.get("reverse_tau", float, default=None)
+        rev = gb.float("reverse_tau", None)
         rev_tau = abs(rev) if rev is not None else None
     else:
         ratios = gb.floats("ratios")
-        fd = gb.get("final_drive", float, check=positive)
+        fd = gb.float("final_drive", lo=0.0, lo_open=True)
         taus = [1.0 / (x * fd) for x in ratios]
-        rr = gb.get("reverse_ratio", float, default=None)
+        rr = gb.float("reverse_ratio", None)
         rev_tau = 1.0 / (abs(rr) * fd) if rr is not None else None
     if not 1 <= len(taus) <= 10:
         raise ConfigError(gb.key("ratios" if gb.has("ratios") else "taus"), "needs 1..10 forward gears", source)
     for i, tau in enumerate(taus):
         if not tau > 0:
             raise ConfigError(gb.key("taus"), f"gear {i + 1}: {tau!r} must be > 0", source)
-    gb.finish()
+    gb.done()
     all_taus = list(taus) + ([(-rev_tau if signed else rev_tau)] if rev_tau else [])
     locations = list(range(1, len(taus) + 1)) + ([R] if rev_tau else [])
 
-    dl = root.child("driveline")
+    dl = _section(root, "driveline")
+    ks: list[float] = []
+    bs: list[float] = []
     if dl.has("k_Nm_rad"):
-        ks = dl.floats("k_Nm_rad", length=len(all_taus))
-        bs = dl.floats("b_Nms_rad", length=len(all_taus))
+        ks = list(dl.floats("k_Nm_rad", length=len(all_taus)))
+        bs = list(dl.floats("b_Nms_rad", length=len(all_taus)))
     else:
-        shaft_k = dl.get("shaft_k_Nm_rad", float, check=positive)
-        shaft_b = dl.get("shaft_b_Nms_rad", float, check=non_negative)
-        damper = dl.get("clutch_damper_k_Nm_rad", float, default=None)
-        ks, bs = [], []
+        shaft_k = dl.float("shaft_k_Nm_rad", lo=0.0, lo_open=True)
+        shaft_b = dl.float("shaft_b_Nms_rad", lo=0.0)
+        damper = dl.float("clutch_damper_k_Nm_rad", None)
         for tau in all_taus:
             k = shaft_k * tau * tau
             if damper:
                 k = 1.0 / (1.0 / k + 1.0 / damper)
             ks.append(k)
             bs.append(shaft_b * tau * tau)
-    dl.finish()
-    cl = root.child("clutch")
-    mu_s = cl.get("mu_s", float, default=0.0, check=non_negative)
-    mu_d = cl.get("mu_d", float, default=0.0, check=non_negative)
-    cl.finish()
+    dl.done()
+    cl = _section(root, "clutch")
+    mu_s = cl.float("mu_s", 0.0, lo=0.0)
+    mu_d = cl.float("mu_d", 0.0, lo=0.0)
+    cl.done()
     sources = root.raw("sources", {}) or {}
-    root.finish()
+    root.done()
     gears = tuple(
         GearParams(location=loc, tau=tau, k_Nm_rad=k, b_Nms_rad=b)
         for loc, tau, k, b in zip(locations, all_taus, ks, bs, strict=True)

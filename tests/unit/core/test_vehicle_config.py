@@ -33,11 +33,11 @@ def mutate(path, value):
 @pytest.mark.parametrize(
     "path, value, needle",
     [
-        ("engine.j_e_kgm2", "heavy", "engine.j_e_kgm2: 'heavy' is not a number"),
-        ("engine.j_e_kgm2", -1, "engine.j_e_kgm2: -1.0 must be > 0"),
+        ("engine.j_e_kgm2", "heavy", "engine.j_e_kgm2: 'heavy' is not a finite number"),
+        ("engine.j_e_kgm2", -1, "engine.j_e_kgm2: -1 is not > 0.0"),
         ("gearbox.ratios", [3.5, "x"], "gearbox.ratios"),
         ("vehicle.tyre_radius", 0.3, "vehicle.tyre_radius: unknown key"),
-        ("driveline.shaft_k_Nm_rad", True, "driveline.shaft_k_Nm_rad: True is not a number"),
+        ("driveline.shaft_k_Nm_rad", True, "driveline.shaft_k_Nm_rad: True is not a finite number"),
     ],
 )
 def test_errors_name_the_key_path(path, value, needle):
@@ -45,6 +45,15 @@ def test_errors_name_the_key_path(path, value, needle):
         vehicle_from_mapping(mutate(path, value), source="v.yaml")
     assert needle in str(exc.value)
     assert str(exc.value).startswith("v.yaml: ")
+
+
+def test_wrong_type_in_a_vehicle_file_names_key_and_value(tmp_path):
+    f = tmp_path / "car.yaml"
+    f.write_text('engine: {j_e_kgm2: "heavy"}\n', encoding="utf-8")
+    with pytest.raises(ConfigError) as exc:
+        load_vehicle(f)
+    assert exc.value.key_path == "engine.j_e_kgm2"
+    assert str(exc.value) == f"{f}: engine.j_e_kgm2: 'heavy' is not a finite number"
 
 
 def test_eight_speed_car_without_reverse():
