@@ -49,7 +49,7 @@ signals:
     signal: TransmissionStatus.ActualGear   # locations from its VAL_ table (N, 1..8, R)
 
 estimator:
-  method: bayes          # paper | ratio | bayes (gearcan bench compares them)
+  method: bayes-fast     # paper | ratio | bayes | bayes-fast (gearcan bench compares them)
   tuning: {}
 
 output:

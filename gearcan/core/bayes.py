@@ -94,6 +94,11 @@ class BayesTuning:
     pressed_ratio_band: float = 0.0
     """When > 0: while the switch reads pressed, the confirmation above also needs the speed ratio within this
     log-ratio distance of the gear's, on every sample of it (a lock holds the ratio; a sweep passes through)."""
+    pressed_crank_rate_rad_s: float = 0.0
+    """When > 0 (with the band): a confirming sample while the switch reads pressed also needs the crank acceleration
+    not rising, d omega_e[k] <= d omega_e[k-1] (d = difference to the previous sample), or |d omega_e[k]| <= this
+    (rad/s per sample). After a lock the driveline brakes the crank; revs swept up past a gear's ratio (rev-matching
+    a downshift, an engine coming up from idle) keep accelerating."""
     p_leave_pressed: float = 0.8
     """Per-sample probability that a gear is left while the clutch switch reads pressed."""
     clutch_llr: float = 10.0
@@ -112,26 +117,26 @@ class BayesTuning:
 
 @dataclass(frozen=True)
 class BayesFastTuning(BayesTuning):
-    """Method ``bayes-fast``: the same filter, tuned to adopt a gear while the clutch switch still reads pressed
-    (one confirming sample with the ratio within 3.7 % of the gear's) instead of waiting about 100 ms for the switch
-    to open. Found by a local search on ``gearcan bench --suite full`` (seed 0) for p50 <= 50 ms at the lowest
-    wrong-gear time; the price is a few wrong-gear ticks where the revs sweep past a gear's ratio with the pedal
-    down (README, "bayes-fast")."""
+    """Method ``bayes-fast``, the daemon's default: the same filter, tuned to adopt a gear while the clutch switch
+    still reads pressed (one confirming sample with the ratio within 3.7 % of the gear's and the crank acceleration
+    not rising) instead of waiting about 100 ms for the switch to open. Found by a local search on ``gearcan bench
+    --suite full`` (seeds 0 and 1 in the objective, seed 0's targets as constraints); README, "bayes-fast"."""
 
     confirm_pressed_s: float = 0.012
     pressed_ratio_band: float = 0.037
+    pressed_crank_rate_rad_s: float = 1.0
     p_engage_pressed: float = 2e-4
-    clutch_llr: float = 4.8
-    clutch_window_s: float = 0.9
+    clutch_llr: float = 3.9
+    clutch_window_s: float = 0.81
     sigma_neutral: float = 0.008
     n_residual_sigmas: float = 5.8
-    p_leave_pressed: float = 0.77
+    p_leave_pressed: float = 0.74
     reengage_pressed_factor: float = 1e-5
-    p_on: float = 0.944
+    p_on: float = 0.921
     p_engage: float = 0.0014
-    residual_cap_sigmas: float = 3.3
-    sigma_ratio_log: float = 0.30
-    n_ratio_sigmas: float = 0.46
+    residual_cap_sigmas: float = 3.4
+    sigma_ratio_log: float = 0.295
+    n_ratio_sigmas: float = 0.56
 
 
 _EXCLUDED = -1e6
@@ -298,12 +303,27 @@ class BayesEstimator:
         self._was_pressed = False
         self._best = 0
         self._best_run = 0
+        self._we_prev = math.nan
+        self._dwe_prev = math.nan
 
-    def band_gear(self, omega_e: float, omega_w: float) -> int:
-        """State index (1..G) of the gear whose ratio lies within ``pressed_ratio_band`` of omega_w/omega_e, else 0;
-        -1 when the band is off (``pressed_ratio_band`` = 0)."""
+    def band_gear(self, omega_e: float, omega_w: float, pressed: bool = True) -> int:
+        """State index (1..G) of the gear whose ratio lies within ``pressed_ratio_band`` of omega_w/omega_e (and, with
+        ``pressed_crank_rate_rad_s``, with the crank acceleration not rising), else 0; -1 when the band is off
+        (``pressed_ratio_band`` = 0) or not needed (``pressed`` false: only the switch pressed asks for it).
+        Called once per evaluated sample: it keeps the crank speed's history."""
         b = self.tuning.pressed_ratio_band
         if b <= 0:
+            return -1
+        tol = self.tuning.pressed_crank_rate_rad_s
+        if tol > 0:
+            dwe = omega_e - self._we_prev
+            steady = dwe <= self._dwe_prev or abs(dwe) <= tol  # NaN (no history yet) is not steady
+            self._we_prev, self._dwe_prev = omega_e, dwe
+            if not pressed:
+                return -1
+            if not steady:
+                return 0
+        elif not pressed:
             return -1
         if not (omega_e > 0 and omega_w != 0 and math.isfinite(omega_w)):
             return 0
@@ -314,7 +334,7 @@ class BayesEstimator:
         return 0
 
     def band_gears(self, omega_e: FloatArray, omega_w: FloatArray) -> npt.NDArray[np.int64]:
-        """``band_gear`` of every sample."""
+        """``band_gear`` of every sample of one segment, in order (the first has no crank history)."""
         n = omega_e.shape[0]
         b = self.tuning.pressed_ratio_band
         if b <= 0:
@@ -323,6 +343,12 @@ class BayesEstimator:
             lr = np.log(np.abs(omega_w) / omega_e)
             inside = np.abs(lr[:, None] - self._log_tau[None, :]) <= b
         inside &= ((omega_e > 0) & (omega_w != 0) & np.isfinite(omega_w))[:, None]
+        tol = self.tuning.pressed_crank_rate_rad_s
+        if tol > 0:
+            dwe = np.diff(omega_e, prepend=np.nan)
+            with np.errstate(invalid="ignore"):
+                steady = (dwe <= np.concatenate([[np.nan], dwe[:-1]])) | (np.abs(dwe) <= tol)
+            inside &= steady[:, None]
         first = np.argmax(inside, axis=1) + 1
         out: npt.NDArray[np.int64] = np.where(inside.any(axis=1), first, 0).astype(np.int64)
         return out
@@ -411,11 +437,11 @@ class BayesEstimator:
             ll = self.loglik_scalar(list(norms_t), omega_e_rad_s, omega_w_rad_s, fresh, reverse, rn)
             low = self.gate.low_speed(omega_e_rad_s, omega_w_rad_s)
             pressed = self._pressed_run > 0
+            band = self.band_gear(omega_e_rad_s, omega_w_rad_s, pressed)  # every evaluated sample, as in ``run``
             if low:
                 out, conf = self._forward(None, fresh, pressed)
             else:
                 m = max(ll)
-                band = self.band_gear(omega_e_rad_s, omega_w_rad_s)
                 out, conf = self._forward([math.exp(x - m) for x in ll], fresh, pressed, band)
             mask = self._mask()
             if low:

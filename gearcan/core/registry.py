@@ -21,7 +21,7 @@ METHODS: dict[str, tuple[type[Any], type[Any]]] = {
     "bayes": (BayesEstimator, BayesTuning),
     "bayes-fast": (BayesEstimator, BayesFastTuning),
 }
-DEFAULT_METHOD = "bayes"
+DEFAULT_METHOD = "bayes-fast"
 
 
 def default_method() -> str:
@@ -76,4 +76,5 @@ def make_estimator(
         est: Estimator = cls(vehicle, tuning, period_s=period_s)
     except ValueError as exc:
         raise ConfigError("tuning", str(exc)) from exc
+    est.name = method  # a preset of a class (bayes-fast) is reported by its own name in logs and plots
     return est

@@ -122,3 +122,35 @@ def test_while_pressed_a_gear_off_its_ratio_band_is_not_adopted(vehicle):
     assert abs(math.log(1.10)) > band
     rows = stream(fast, off, pressed)
     assert all(r.location == N for r in rows[:release_k])
+
+
+def _sweep_past_4th(vehicle, pressed_k):
+    """Revs rising with the pedal down at a constant wheel speed: the speed ratio sweeps from 5th's through 4th's
+    into 3rd's with a rising crank acceleration (a rev-matched skip shift 5 -> 3), then 3rd locks."""
+    taus = {g.location: g.tau for g in vehicle.gears}
+    n = 300
+    t = np.arange(n) * 0.012
+    ww = np.full(n, 60.0)
+    we = np.full(n, 60.0 / taus[5])
+    k0, k1 = pressed_k + 20, pressed_k + 60  # the sweep: 0.48 s, accelerating
+    x = np.clip((np.arange(n) - k0) / (k1 - k0), 0.0, 1.0)
+    we = we + (60.0 / taus[3] - we) * x * x
+    return Inputs(t, we, ww, np.full(n, 60.0)), taus
+
+
+def test_a_sweep_past_a_gear_with_rising_revs_is_not_adopted_while_pressed(vehicle):
+    """``pressed_crank_rate_rad_s``: with the switch pressed, a gear whose ratio the revs sweep through (crank
+    acceleration rising) is not confirmed; the same filter without the condition adopts the wrong gear."""
+    pressed_k = 100
+    inputs, taus = _sweep_past_4th(vehicle, pressed_k)
+    pressed = np.zeros(len(inputs))
+    pressed[pressed_k:] = 1.0
+    ratio = inputs.omega_w_rad_s / inputs.omega_e_rad_s
+    in_band_4 = np.abs(np.log(ratio / taus[4])) <= 0.05
+    assert in_band_4.sum() >= 2  # the sweep does pass through 4th's band
+    base = {"pressed_ratio_band": 0.05, "confirm_pressed_s": 0.012, "p_engage_pressed": 0.01, "p_on": 0.9}
+    without = stream(make_estimator("bayes", vehicle, base), inputs, pressed)
+    assert any(r.location == 4 for r in without[pressed_k:])  # the condition is what prevents it
+    gated = stream(make_estimator("bayes", vehicle, {**base, "pressed_crank_rate_rad_s": 1.0}), inputs, pressed)
+    assert not any(r.location == 4 for r in gated[pressed_k:])
+    assert gated[-1].location == 3  # the lock in 3rd is adopted once the revs hold

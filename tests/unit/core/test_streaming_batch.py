@@ -74,7 +74,14 @@ def test_run_twice_is_identical(vehicle, method):
     np.testing.assert_array_equal(a.location, b.location)
 
 
-@pytest.mark.parametrize("tuning", [{}, {"pressed_ratio_band": 0.05, "confirm_pressed_s": 0.024}])
+@pytest.mark.parametrize(
+    "tuning",
+    [
+        {},
+        {"pressed_ratio_band": 0.05, "confirm_pressed_s": 0.024},
+        {"pressed_ratio_band": 0.05, "confirm_pressed_s": 0.012, "pressed_crank_rate_rad_s": 1.0},
+    ],
+)
 @pytest.mark.parametrize("seed", [0, 1])
 def test_bayes_streaming_equals_batch_with_clutch_switch_and_direction(vehicle, tuning, seed):
     """The clutch switch (pressed runs, fresh presses) and psi 'reverse' go through both forms alike."""
