@@ -40,8 +40,15 @@ ROBUSTNESS: dict[str, dict[str, Any]] = {
     "no-torque": {"torque_signal": False},
     "kb-0.7": {"kb_scale": (0.7, 0.7)},
     "kb-1.3": {"kb_scale": (1.3, 1.3)},
+    "torque-x0.7": {"torque_scale": 0.7},
+    "torque-x1.3": {"torque_scale": 1.3},
+    "no-wheel-FL": {"missing_wheel": "FL"},
+    "delay-2-frames": {"input_delay_frames": 2},
 }
-"""Robustness variants: plant overrides applied to every run of the suite."""
+"""Robustness variants: plant overrides applied to every run of the suite (``gearcan.sim.simulate``): no torque
+signal on CAN; the driveline's k and b scaled; the ECU's torque estimate scaled (a torque signal of unknown scale);
+the front-left wheel-speed sensor faulted (one driven wheel left); the engine and ABS frames carrying values two
+frames old (input delays)."""
 
 
 def inputs_from_run(run: Any, vehicle: Vehicle, period_s: float = PERIOD_S, stale_s: float = STALE_S) -> Inputs:

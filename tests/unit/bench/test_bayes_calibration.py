@@ -1,6 +1,7 @@
 """The bayes confidence on the validation plant: in [0, 1], and calibrated on a small suite."""
 
 import numpy as np
+import pytest
 
 from gearcan import sim
 from gearcan.bench import metrics as M
@@ -9,12 +10,13 @@ from gearcan.config.vehicle import DEFAULT_VEHICLE, load_vehicle
 from gearcan.core.registry import make_estimator
 
 
-def test_confidence_is_calibrated_on_a_small_suite():
+@pytest.mark.parametrize("method", ["bayes", "bayes-fast"])
+def test_confidence_is_calibrated_on_a_small_suite(method):
     vehicle = load_vehicle(DEFAULT_VEHICLE)
     conf, correct = [], []
     for name in ("paper-launch", "downshift-5-1", "sharp-brake-engage", "coast-neutral"):
         run = sim.simulate(name, seed=0)
-        est = make_estimator("bayes", vehicle).run(inputs_from_run(run, vehicle))
+        est = make_estimator(method, vehicle).run(inputs_from_run(run, vehicle))
         assert ((est.confidence >= 0) & (est.confidence <= 1)).all()
         m = score(run, est)
         conf.append(m.confidence)

@@ -27,21 +27,23 @@ def test_huber_is_quadratic_then_linear():
     np.testing.assert_allclose(huber(x, 2.0), [0.0, 0.5, 2.0, 6.0])
 
 
+@pytest.mark.parametrize("method", ["bayes", "bayes-fast"])
 @pytest.mark.parametrize("gear", [1, 2, 3, 4, 5])
-def test_a_persistently_fitting_gear_is_adopted_within_bounded_time(vehicle, gear):
+def test_a_persistently_fitting_gear_is_adopted_within_bounded_time(method, vehicle, gear):
     inputs, _ = simulate_gear_schedule(vehicle, [(gear, 2.0)], omega_e0=220.0)
-    rows = stream(make_estimator("bayes", vehicle), inputs)
+    rows = stream(make_estimator(method, vehicle), inputs)
     first = next(k for k, r in enumerate(rows) if r.location == gear)
     assert first * 0.012 <= 0.25
     assert all(r.location == gear for r in rows[first:])
     assert all(0.0 <= r.confidence <= 1.0 for r in rows)
 
 
-def test_an_instant_shift_without_clutch_switch_is_followed_within_bounded_time(vehicle):
+@pytest.mark.parametrize("method", ["bayes", "bayes-fast"])
+def test_an_instant_shift_without_clutch_switch_is_followed_within_bounded_time(method, vehicle):
     """H_m's ideal shift (the engine jumps to the new synchronous speed, no clutch phase, no switch): the old gear is
     left within 150 ms, never for a wrong gear other than the one just left, and the new one is adopted."""
     inputs, truth = simulate_gear_schedule(vehicle, [(2, 2.0), (3, 2.0), (4, 2.0)])
-    b = make_estimator("bayes", vehicle).run(inputs)
+    b = make_estimator(method, vehicle).run(inputs)
     wrong = np.flatnonzero((b.location != N) & (b.location != truth))
     shifts = [int(2.0 / 0.012), int(4.0 / 0.012)]
     assert all(any(0 <= k - s0 <= int(0.15 / 0.012) for s0 in shifts) for k in wrong)
@@ -50,9 +52,10 @@ def test_an_instant_shift_without_clutch_switch_is_followed_within_bounded_time(
         assert (b.location[k : k + 100] == gear).all()
 
 
-def test_output_gear_keeps_a_posterior_above_p_off(vehicle):
+@pytest.mark.parametrize("method", ["bayes", "bayes-fast"])
+def test_output_gear_keeps_a_posterior_above_p_off(method, vehicle):
     inputs, _ = simulate_gear_schedule(vehicle, [(2, 1.0), (3, 1.0)], seed=3)
-    est = make_estimator("bayes", vehicle)
+    est = make_estimator(method, vehicle)
     est.reset()
     for t, a, b, d in zip(inputs.t_s, inputs.omega_e_rad_s, inputs.omega_w_rad_s, inputs.T_e_Nm, strict=True):
         e = est.step(float(t), float(a), float(b), float(d))
@@ -76,22 +79,24 @@ def test_while_the_clutch_is_pressed_a_new_gear_must_persist(vehicle):
     assert first <= release_k + int(0.25 / 0.012)
 
 
-def test_a_fresh_press_leaves_the_gear_at_once(vehicle):
+@pytest.mark.parametrize("method", ["bayes", "bayes-fast"])
+def test_a_fresh_press_leaves_the_gear_at_once(method, vehicle):
     inputs, _ = simulate_gear_schedule(vehicle, [(3, 3.0)])
     n = len(inputs)
     pressed = np.zeros(n)
     press_k = int(2.0 / 0.012)
     pressed[press_k:] = 1.0
-    rows = stream(make_estimator("bayes", vehicle), inputs, pressed)
+    rows = stream(make_estimator(method, vehicle), inputs, pressed)
     assert rows[press_k - 1].location == 3
     # the data still fit 3rd perfectly, but a closed switch opens the clutch: N within 3 samples, and it stays N
     assert all(r.location == N for r in rows[press_k + 3 :])
 
 
-def test_no_torque_signal_still_identifies(vehicle):
+@pytest.mark.parametrize("method", ["bayes", "bayes-fast"])
+def test_no_torque_signal_still_identifies(method, vehicle):
     inputs, _ = simulate_gear_schedule(vehicle, [(4, 2.0)])
     no_torque = Inputs(inputs.t_s, inputs.omega_e_rad_s, inputs.omega_w_rad_s, np.full(len(inputs), np.nan))
-    b = make_estimator("bayes", vehicle).run(no_torque)
+    b = make_estimator(method, vehicle).run(no_torque)
     assert (b.location[-50:] == 4).all()
 
 
