@@ -327,26 +327,36 @@ def measure_cpu(
 ) -> dict[str, float]:
     with _Session(config, "cpu", rt, runtime) as s:
         time.sleep(0.2)
-        tids = [t for t in (s.daemon.loop_thread_id, s.reader_tid()) if t is not None]
         traffic = _Traffic(s.bus, s.cfg.dbc_files[0], relevant_fps=relevant_fps, other_fps=other_fps, rt=rt)
-        traffic.start()
-        time.sleep(0.3)
-        c0 = [_thread_cpu_s(t) for t in tids]
-        t0 = time.monotonic()
-        time.sleep(duration_s)
-        c1 = [_thread_cpu_s(t) for t in tids]
-        wall = time.monotonic() - t0
-        traffic.stop_event.set()
-        traffic.join(2)
-        loop = (c1[0] - c0[0]) / wall if tids else math.nan
-        reader = (c1[1] - c0[1]) / wall if len(tids) > 1 else math.nan
+        loop, reader = _cpu_under_traffic(s.daemon.loop_thread_id, s.reader_tid(), traffic, duration_s)
         return {
             "relevant_fps": relevant_fps,
             "other_fps": other_fps,
-            "loop_pct": 100 * loop,
-            "reader_pct": 100 * reader,
-            "total_pct": 100 * (loop + reader),
+            "loop_pct": loop,
+            "reader_pct": reader,
+            "total_pct": loop + reader,
         }
+
+
+def _cpu_under_traffic(
+    loop_tid: int | None, reader_tid: int | None, traffic: _Traffic, duration_s: float
+) -> tuple[float, float]:
+    """Start ``traffic``, let it settle for 0.3 s, then the CPU of the two threads over ``duration_s`` in % of a
+    core (NaN for a thread not found); the traffic is stopped before returning."""
+    traffic.start()
+    try:
+        time.sleep(0.3)
+        tids = [loop_tid, reader_tid]
+        c0 = [_thread_cpu_s(t) if t else math.nan for t in tids]
+        t0 = time.monotonic()
+        time.sleep(duration_s)
+        c1 = [_thread_cpu_s(t) if t else math.nan for t in tids]
+        wall = time.monotonic() - t0
+    finally:
+        traffic.stop_event.set()
+        traffic.join(2)
+    loop, reader = (100 * (b - a) / wall for a, b in zip(c0, c1, strict=True))
+    return loop, reader
 
 
 def measure_cpu_floor(
@@ -409,21 +419,11 @@ def measure_cpu_floor(
     tx = can.Bus(interface="virtual", channel=channel, ignore_config=True)
     traffic = _Traffic(tx, cfg.dbc_files[0], relevant_fps=relevant_fps, other_fps=other_fps, rt=rt)
     try:
-        traffic.start()
-        time.sleep(0.3)
-        tids = [ids.get("loop", 0), ids.get("reader", 0)]
-        c0 = [_thread_cpu_s(t) for t in tids]
-        t0 = time.monotonic()
-        time.sleep(duration_s)
-        c1 = [_thread_cpu_s(t) for t in tids]
-        wall = time.monotonic() - t0
-        traffic.stop_event.set()
-        traffic.join(2)
+        loop_pct, reader_pct = _cpu_under_traffic(ids.get("loop"), ids.get("reader"), traffic, duration_s)
     finally:
         stop.set()
         th.join(3)
         tx.shutdown()
-    loop_pct, reader_pct = (100 * (b - a) / wall for a, b in zip(c0, c1, strict=True))
     return {
         "loop_pct": loop_pct,
         "reader_pct": reader_pct,
