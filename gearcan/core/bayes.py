@@ -314,17 +314,16 @@ class BayesEstimator:
         b = self.tuning.pressed_ratio_band
         if b <= 0:
             return -1
+        steady = True
         tol = self.tuning.pressed_crank_rate_rad_s
         if tol > 0:
             dwe = omega_e - self._we_prev
             steady = dwe <= self._dwe_prev or abs(dwe) <= tol  # NaN (no history yet) is not steady
             self._we_prev, self._dwe_prev = omega_e, dwe
-            if not pressed:
-                return -1
-            if not steady:
-                return 0
-        elif not pressed:
+        if not pressed:
             return -1
+        if not steady:
+            return 0
         if not (omega_e > 0 and omega_w != 0 and math.isfinite(omega_w)):
             return 0
         lr = math.log(abs(omega_w) / omega_e)
