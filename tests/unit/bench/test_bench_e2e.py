@@ -73,7 +73,15 @@ def test_bench_command_json_schema_and_determinism(tmp_path, capsys):
         assert METRIC_KEYS <= set(row)
         assert set(row["delay_ms"]) == {"p50", "p90", "p99", "max"}
         assert set(row["n_delay_ms"]) == {"p50", "p90", "max"}
-        assert set(da["robustness"]) == {"no-torque", "kb-0.7", "kb-1.3"}
+        assert set(da["robustness"]) == {
+            "no-torque",
+            "kb-0.7",
+            "kb-1.3",
+            "torque-x0.7",
+            "torque-x1.3",
+            "no-wheel-FL",
+            "delay-2-frames",
+        }
     assert da["paper_launch"]["paper_worst_delay_ms"] == 70.0
     for d in (da, db):
         d.pop("timing_s"), d.pop("elapsed_s")
