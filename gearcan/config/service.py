@@ -506,6 +506,19 @@ def _parse_plausibility(node: Node | None) -> PlausibilityConfig:
     return cfg
 
 
+def _parse_scaling(node: Node) -> dict[str, Any]:
+    """``scale``, ``offset``, ``min``, ``max`` of a continuous input or a clutch position (as InputConfig fields)."""
+    scale = node.float("scale", None, lo=-MAX_SCALE, hi=MAX_SCALE)
+    offset = node.float("offset", None, lo=-MAX_OFFSET, hi=MAX_OFFSET)
+    if scale == 0:
+        raise node.error("scale", "0 is not a valid scale (must be != 0)")
+    lo = node.float("min", None, lo=-MAX_OFFSET, hi=MAX_OFFSET)
+    hi = node.float("max", None, lo=-MAX_OFFSET, hi=MAX_OFFSET)
+    if lo is not None and hi is not None and lo >= hi:
+        raise node.error("max", f"{hi} is not > min ({lo})")
+    return {"scale": scale, "offset": offset, "minimum": lo, "maximum": hi}
+
+
 def _parse_input(node: Node, name: str) -> InputConfig:
     kw: dict[str, Any] = {"name": name}
     if name == "wheel_speed":
@@ -540,14 +553,7 @@ def _parse_input(node: Node, name: str) -> InputConfig:
         kw["signals"] = (("value", _ref(node, "signal")),)
     if name in UNITS:
         kw["unit"] = node.str("unit", None, UNITS[name])
-        kw["scale"] = node.float("scale", None, lo=-MAX_SCALE, hi=MAX_SCALE)
-        kw["offset"] = node.float("offset", None, lo=-MAX_OFFSET, hi=MAX_OFFSET)
-        if kw["scale"] == 0:
-            raise node.error("scale", "0 is not a valid scale (must be != 0)")
-        kw["minimum"] = node.float("min", None, lo=-MAX_OFFSET, hi=MAX_OFFSET)
-        kw["maximum"] = node.float("max", None, lo=-MAX_OFFSET, hi=MAX_OFFSET)
-        if kw["minimum"] is not None and kw["maximum"] is not None and kw["minimum"] >= kw["maximum"]:
-            raise node.error("max", f"{kw['maximum']} is not > min ({kw['minimum']})")
+        kw.update(_parse_scaling(node))
     if name == "engine_torque":
         kw["reference_Nm"] = node.float("reference_Nm", None, lo=0, lo_open=True, hi=1e5)
         if kw["unit"] == "percent" and kw["reference_Nm"] is None:
@@ -576,14 +582,7 @@ def _parse_input(node: Node, name: str) -> InputConfig:
             raise node.error("values", "give either values (a switch) or position (a pedal position)")
         node.raw("values", None)
         kw["position"] = _parse_position(node.node("position"))  # type: ignore[arg-type]
-        kw["scale"] = node.float("scale", None, lo=-MAX_SCALE, hi=MAX_SCALE)
-        kw["offset"] = node.float("offset", None, lo=-MAX_OFFSET, hi=MAX_OFFSET)
-        if kw["scale"] == 0:
-            raise node.error("scale", "0 is not a valid scale (must be != 0)")
-        kw["minimum"] = node.float("min", None, lo=-MAX_OFFSET, hi=MAX_OFFSET)
-        kw["maximum"] = node.float("max", None, lo=-MAX_OFFSET, hi=MAX_OFFSET)
-        if kw["minimum"] is not None and kw["maximum"] is not None and kw["minimum"] >= kw["maximum"]:
-            raise node.error("max", f"{kw['maximum']} is not > min ({kw['minimum']})")
+        kw.update(_parse_scaling(node))
     elif name == "clutch":
         kw["values"] = _parse_values(node, "values", {1: 1.0, 0: 0.0}, (0, 1))
     elif name == "wheel_direction":
