@@ -29,6 +29,7 @@ import numpy as np
 from cantools.database.can import Message, Signal
 
 from gearcan.canio.dbc import FrameTable, signal_bits
+from gearcan.config.service import INPUT_NAMES
 
 # --- names -----------------------------------------------------------------------------------------------------------
 
@@ -839,16 +840,8 @@ def find_gear_in_log(log: LogData, table: FrameTable, view: RatioView) -> Candid
 # --- the proposal ----------------------------------------------------------------------------------------------------
 
 
-ROLES = (
-    "engine_speed",
-    "wheel_speed",
-    "engine_torque",
-    "clutch",
-    "brake",
-    "wheel_direction",
-    "reverse_light",
-    "reference_gear",
-)
+ROLES = INPUT_NAMES
+"""One proposal per input of the gateway config, in its order."""
 
 
 @dataclass
