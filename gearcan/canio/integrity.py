@@ -34,7 +34,6 @@ checksum fails does not move the counter's reference.
 from __future__ import annotations
 
 import enum
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 from .e2e import crc8_update, p01_crc
@@ -173,13 +172,3 @@ class Counter:
 
     def reset(self) -> None:
         self.last = None
-
-
-def check_ids(values: Sequence[int]) -> tuple[int, ...]:
-    """16 byte values (P02 data IDs, MQB magic bytes), or one value used for every counter."""
-    vals = tuple(int(v) for v in values)
-    if len(vals) == 1:
-        vals = vals * 16
-    if len(vals) != 16 or not all(0 <= v <= 0xFF for v in vals):
-        raise ValueError("needs 16 byte values (one per counter value) or one")
-    return vals

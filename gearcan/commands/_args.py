@@ -155,14 +155,6 @@ def add_config_option(
     parser.add_argument("--config", type=Path, metavar="CFG", required=required, help=help)
 
 
-def add_out_option(parser: argparse.ArgumentParser, help: str, metavar: str = "PATH") -> None:
-    parser.add_argument("-o", "--out", metavar=metavar, help=help)
-
-
-def add_method_option(parser: argparse.ArgumentParser, help: str = "estimator (default: the config's)") -> None:
-    parser.add_argument("--method", choices=METHOD_CHOICES, help=help)
-
-
 def bus_options(args: argparse.Namespace) -> dict[str, Any]:
     """The bus options given on the command line (only those given)."""
     return {k: getattr(args, k) for k in BUS_OPTION_KEYS if hasattr(args, k)}

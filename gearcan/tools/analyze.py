@@ -585,13 +585,6 @@ class _Occupancy:
         return out
 
 
-def gear_occupancy(timeline: Timeline) -> dict[str, float]:
-    """Seconds the output asserted each gear (and N), plus 'not available'."""
-    occ = _Occupancy(timeline.gears)
-    occ.add(timeline)
-    return occ.gear_time()
-
-
 def summary_dict(
     *,
     log: str,

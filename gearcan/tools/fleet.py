@@ -20,7 +20,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -396,7 +396,3 @@ def write_fleet(out: Path, results: list[dict[str, Any]], meta: dict[str, Any]) 
     fs["written"] = written
     fs["parquet"] = parquet
     return fs
-
-
-def job_dict(job: FleetJob) -> dict[str, Any]:
-    return asdict(job)
