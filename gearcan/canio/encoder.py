@@ -61,6 +61,30 @@ def signature_bits(gears: tuple[int, ...]) -> tuple[int, ...]:
     return tuple(SIGNATURE_BIT_R if g == -1 else g - 1 for g in gears)
 
 
+def map_signatures(signatures: int, bits: tuple[int, ...]) -> int:
+    """The estimator's signature bits (bit j: gears[j]) as the output's ``Signatures`` bits (``signature_bits``)."""
+    out = 0
+    j = 0
+    while signatures and j < len(bits):
+        if signatures & 1:
+            out |= 1 << bits[j]
+        signatures >>= 1
+        j += 1
+    return out & 0xFFFF
+
+
+def frame_fields(status: Status, location: int, confidence: float) -> tuple[int, Status, int]:
+    """Gear code, status and confidence % of the output frame for an estimate with this status: the location and
+    confidence only for VALID/DEGRADED (else 15, 0); a location beyond the frame's range (gear > 8) is 15 and
+    makes the status FAULT."""
+    if status in (Status.VALID, Status.DEGRADED):
+        gear = gear_code(location)
+        if gear != GEAR_NOT_AVAILABLE:
+            return gear, status, int(round(min(max(confidence, 0.0), 1.0) * 100))
+        return gear, Status.FAULT, 0
+    return GEAR_NOT_AVAILABLE, status, 0
+
+
 MIN_SIGNAL_BITS = {"Gear": 4, "Status": 3, "Confidence": 7, "Signatures": 16, "TimedOutInputs": 8}
 """Width each output signal needs for every raw value gearcan writes (gear codes 0..15, status 0..4, 0..100 %,
 signature bits 0..15, 8 timed-out inputs)."""

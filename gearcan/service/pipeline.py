@@ -28,7 +28,14 @@ from dataclasses import dataclass, field
 import can
 
 from gearcan.canio.decoder import BadInput, Decoder
-from gearcan.canio.encoder import GEAR_NOT_AVAILABLE, OutputEncoder, Status, gear_code, signature_bits
+from gearcan.canio.encoder import (
+    GEAR_NOT_AVAILABLE,
+    OutputEncoder,
+    Status,
+    frame_fields,
+    map_signatures,
+    signature_bits,
+)
 from gearcan.canio.signalmap import (
     CLUTCH,
     ENGINE_SPEED,
@@ -227,18 +234,11 @@ class Pipeline:
                 self._step_shadow(t_s, inputs)
             if est is not None:
                 status = self._status_of(est, mask)
-        if est is not None and status in (Status.VALID, Status.DEGRADED):
-            gear = gear_code(est.location)
-            conf = int(round(min(max(est.confidence, 0.0), 1.0) * 100))
-            sig = self._map_signatures(est.signatures)
-        else:
-            gear = GEAR_NOT_AVAILABLE
-            conf = 0
-            sig = self._map_signatures(est.signatures) if est is not None else 0
-        if gear == GEAR_NOT_AVAILABLE:
-            conf = 0
-            if status in (Status.VALID, Status.DEGRADED):  # location beyond the frame's range (gear > 8)
-                status = Status.FAULT
+        if est is not None:
+            gear, status, conf = frame_fields(status, est.location, est.confidence)
+            sig = map_signatures(est.signatures, self._sig_bits)
+        else:  # never VALID/DEGRADED
+            gear, conf, sig = GEAR_NOT_AVAILABLE, 0, 0
         frame = self.encoder.encode(gear, status, conf, sig, mask & 0xFF) if transmit else None
         return TickResult(t_s, status, gear, conf, est, mask, inputs, frame)
 
@@ -284,17 +284,6 @@ class Pipeline:
         if v == Validity.MISSING_TORQUE and mask >> ENGINE_TORQUE & 1:
             return Status.INPUT_TIMEOUT
         return Status.FAULT
-
-    def _map_signatures(self, signatures: int) -> int:
-        out = 0
-        bits = self._sig_bits
-        j = 0
-        while signatures and j < len(bits):
-            if signatures & 1:
-                out |= 1 << bits[j]
-            signatures >>= 1
-            j += 1
-        return out & 0xFFFF
 
     def input_ages(self, t_s: float) -> dict[str, float]:
         return {INPUT_NAMES[i]: t_s - self.t_rx[i] for i in range(_N_INPUTS) if self.specs[i] is not None}

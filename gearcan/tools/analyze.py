@@ -1148,10 +1148,6 @@ class _FramesSink:
         # a fresh gateway: its encoder's counter starts as the daemon's does
         gw = build_gateway(setup.config, setup.vehicle)
         self.encoder = gw.encoder
-        import inspect
-
-        # the pipeline's call (older encoders took whether an estimate was made, for their alive counter)
-        self._with_computed = "computed" in inspect.signature(self.encoder.encode).parameters
         self.sig_bits = signature_bits(tuple(setup.estimator.gears))
         self.index = {s.name: s.index for s in setup.specs}
         bus = setup.config.bus
@@ -1171,48 +1167,23 @@ class _FramesSink:
     def new_segment(self) -> None:
         pass
 
-    def _sig(self, s: int) -> int:
-        out = 0
-        j = 0
-        bits = self.sig_bits
-        while s and j < len(bits):
-            if s & 1:
-                out |= 1 << bits[j]
-            s >>= 1
-            j += 1
-        return out & 0xFFFF
-
     def add(self, tl: Timeline, ti: TickInputs) -> None:
-        from gearcan.canio.encoder import GEAR_NOT_AVAILABLE, gear_code
+        from gearcan.canio.encoder import frame_fields, map_signatures
 
         n = len(tl.t_s)
         mask = np.zeros(n, dtype=np.int64)
         for name, to in ti.timed_out.items():
             mask |= to.astype(np.int64) << self.index[name]
         t_abs = (ti.t0_s + tl.t_s).tolist()
-        avail = tl.available.tolist()
         enc = self.encoder.encode
-        for k, (loc, st, conf, sig, val, m, a) in enumerate(
+        bits = self.sig_bits
+        for k, (loc, st, conf, sig, val, m) in enumerate(
             zip(tl.location.tolist(), tl.status.tolist(), tl.confidence.tolist(), tl.signatures.tolist(),
-                tl.validity.tolist(), mask.tolist(), avail, strict=True)
+                tl.validity.tolist(), mask.tolist(), strict=True)
         ):  # fmt: skip
-            computed = val != NOT_COMPUTED
-            status = Status(st)
-            if a:
-                gear = gear_code(loc)
-                pct = int(round(min(max(conf, 0.0), 1.0) * 100))
-            else:
-                gear = GEAR_NOT_AVAILABLE
-                pct = 0
-            if gear == GEAR_NOT_AVAILABLE:
-                pct = 0
-                if status in (Status.VALID, Status.DEGRADED):
-                    status = Status.FAULT
-            sig_out = self._sig(sig) if computed else 0
-            if self._with_computed:
-                frame = enc(gear, status, pct, sig_out, m & 0xFF, computed)
-            else:
-                frame = enc(gear, status, pct, sig_out, m & 0xFF)
+            gear, status, pct = frame_fields(Status(st), loc, conf)
+            sig_out = map_signatures(sig, bits) if val != NOT_COMPUTED else 0
+            frame = enc(gear, status, pct, sig_out, m & 0xFF)
             frame.timestamp = t_abs[k]
             frame.channel = self.channel
             self.writer.on_message_received(frame)
