@@ -565,11 +565,12 @@ def number_in_order(
     problems: list[str] = []
     notes: list[str] = []
     taus = [c.tau for c in clusters]
-    if clusters and 1.0 / clusters[0].tau < st.first_gear_min_overall:
+    if clusters and clusters[0].overall_ratio < st.first_gear_min_overall:
         problems.append(
-            f"the lowest ratio found, {_describe(clusters[0], tire_radius_m)}, overall {1 / clusters[0].tau:.3g}, is "
-            f"not a 1st gear's (>= {st.first_gear_min_overall:g}): the logs do not show 1st, and without prior ratios "
-            "the gears cannot be numbered; drive 1st or give a start vehicle (--vehicle START.yaml)"
+            f"the lowest ratio found, {_describe(clusters[0], tire_radius_m)}, overall "
+            f"{clusters[0].overall_ratio:.3g}, is not a 1st gear's (>= {st.first_gear_min_overall:g}): the logs do "
+            "not show 1st, and without prior ratios the gears cannot be numbered; drive 1st or give a start vehicle "
+            "(--vehicle START.yaml)"
         )
     for c in small or []:
         if not clusters or c.support_s < st.min_support_matched_s:
@@ -912,13 +913,13 @@ def calibrate(
     implausible = [
         LeftOut(
             c,
-            f"overall ratio {1 / c.tau:.3g} is outside a car's {lo_r:g}-{hi_r:g} (a slipping "
+            f"overall ratio {c.overall_ratio:.3g} is outside a car's {lo_r:g}-{hi_r:g} (a slipping "
             "clutch, coasting in neutral)",
         )
         for c in clusters_all
-        if not lo_r <= 1 / c.tau <= hi_r
+        if not lo_r <= c.overall_ratio <= hi_r
     ]
-    clusters_all = [c for c in clusters_all if lo_r <= 1 / c.tau <= hi_r]
+    clusters_all = [c for c in clusters_all if lo_r <= c.overall_ratio <= hi_r]
     big = [c for c in clusters_all if c.support_s >= (st.min_support_matched_s if use_prior else st.min_support_s)]
     small = [c for c in clusters_all if c not in big]
     if use_prior:
