@@ -237,36 +237,38 @@ class Driver:
     ) -> Script:
         """Brake with ``bar`` until the speed falls to ``until_kmh``; presses the clutch below ``clutch_at_kmh``
         (stall avoidance) when a gear is engaged."""
-        self.set("throttle", 0.0, 0.1)
-        self.set("brake_bar", bar, ramp_s)
-        t_end = self.t + max_s
-        while self.t < t_end and self.kmh > until_kmh + 1e-6:
-            if self.kmh < clutch_at_kmh and self.clutch < 0.99 and self.engaged != 0 and "clutch" not in self._ramps:
-                self.set("clutch", 1.0, 0.15)
-            yield
+        yield from self._brake_while_above(bar, until_kmh + 1e-6, max_s, ramp_s, clutch_at_kmh)
         if until_kmh <= 0.0:
             yield from self.wait(0.3)
         else:
             self.set("brake_bar", 0.0, 0.2)
 
-    def halt(self) -> Script:
-        """Brake to a standstill (below 0.3 km/h) and keep the brake on; clutch in, lever to neutral."""
+    def _brake_while_above(
+        self, bar: float, above_kmh: float, max_s: float, ramp_s: float, clutch_at_kmh: float
+    ) -> Script:
+        """Throttle off and brake with ``bar`` while the speed is above ``above_kmh`` (at most ``max_s``); the clutch
+        goes in below ``clutch_at_kmh`` when a gear is engaged."""
         self.set("throttle", 0.0, 0.1)
-        self.set("brake_bar", 35.0, 0.25)
-        t_end = self.t + 15.0
-        while self.t < t_end and self.kmh > 0.3:
-            if self.kmh < 12.0 and self.clutch < 0.99 and self.engaged != 0 and "clutch" not in self._ramps:
+        self.set("brake_bar", bar, ramp_s)
+        t_end = self.t + max_s
+        while self.t < t_end and self.kmh > above_kmh:
+            if self.kmh < clutch_at_kmh and self.clutch < 0.99 and self.engaged != 0 and "clutch" not in self._ramps:
                 self.set("clutch", 1.0, 0.15)
             yield
+
+    def _neutral_at_rest(self) -> Script:
+        """Clutch in, lever to neutral, 0.3 s."""
         if self.clutch < 0.99:
             yield from self.clutch_in(0.15)
         self.lever = 0
         yield from self.wait(0.3)
 
+    def halt(self) -> Script:
+        """Brake to a standstill (below 0.3 km/h) and keep the brake on; clutch in, lever to neutral."""
+        yield from self._brake_while_above(35.0, 0.3, 15.0, 0.25, 12.0)
+        yield from self._neutral_at_rest()
+
     def stop(self) -> Script:
         """Come to a full stop: brake moderately, clutch in, lever to neutral, release the brake at rest."""
         yield from self.brake(35.0, until_kmh=0.0, max_s=15.0)
-        if self.clutch < 0.99:
-            yield from self.clutch_in(0.15)
-        self.lever = 0
-        yield from self.wait(0.3)
+        yield from self._neutral_at_rest()
