@@ -531,43 +531,19 @@ def test_required_inputs_that_never_arrive_are_warned_about_once(tmp_path, caplo
     assert daemon_mod.NEVER_ARRIVED_WARN_S == 5.0
 
 
-SPLIT_WHEELS = [
-    {"name": "WhlFL", "frame_id": 0x300, "start_bit": 0, "length": 16, "scale": 0.01, "unit": "km/h",
-     "message": "Fronts", "cycle_time_ms": 20},
-    {"name": "WhlFR", "frame_id": 0x300, "start_bit": 16, "length": 16, "scale": 0.01},
-    {"name": "WhlRL", "frame_id": 0x301, "start_bit": 0, "length": 16, "scale": 0.01, "unit": "km/h",
-     "message": "Rears", "cycle_time_ms": 20},
-    {"name": "WhlRR", "frame_id": 0x301, "start_bit": 16, "length": 16, "scale": 0.01},
-]  # fmt: skip
-
-
-def test_wheel_speeds_from_two_messages_on_the_virtual_bus(tmp_path, paper_launch) -> None:
+def test_wheel_speeds_from_two_messages_on_the_virtual_bus(tmp_path, paper_launch, split_wheels) -> None:
     """Issue 13: a car that sends the fronts and the rears in two messages. The plant's WheelSpeeds frames re-encoded
     as two frames each: the daemon combines both halves, identifies the launch's gears as from one message, and its
     frames stay valid and protected."""
     run, msgs = paper_launch
-    part = []
-    for m in (m for m in msgs if m.timestamp <= 6.0):
-        if m.arbitration_id != 0x1A0:
-            part.append(m)
-            continue
-        raw = int.from_bytes(m.data, "little")
-        v = [(raw >> (16 * i)) & 0x7FFF for i in range(4)]  # 15-bit speeds, the fault bits dropped
-        for fid, dt, pair in ((0x300, 0.0, v[:2]), (0x301, 0.0005, v[2:])):
-            data = pair[0].to_bytes(2, "little") + pair[1].to_bytes(2, "little") + bytes(4)
-            part.append(can.Message(timestamp=m.timestamp + dt, arbitration_id=fid, is_extended_id=False, data=data))
-    part.sort(key=lambda m: m.timestamp)
+    part = split_wheels.frames(m for m in msgs if m.timestamp <= 6.0)
     signals = {n: {"timeout_ms": 3000} for n in INPUTS}
     signals["wheel_speed"] = {
-        "signals": {"FL": "Fronts.WhlFL", "FR": "Fronts.WhlFR", "RL": "Rears.WhlRL", "RR": "Rears.WhlRR"},
-        "combine": "driven_axle",
-        "driven_axle": "front",
-        "unit": "kmh",
-        "max": 300,
+        **split_wheels.signal(),
         "timeout_ms": 3000,
         "faults": None,  # the one-message car's fault bits are not on these frames
     }
-    with running(tmp_path, user_signals=SPLIT_WHEELS, signals=signals) as h:
+    with running(tmp_path, user_signals=split_wheels.user_signals, signals=signals) as h:
         h.play(part).join(HANG_S)
         n_engine = sum(1 for m in part if m.arbitration_id == 0x100)
         assert h.wait_for(lambda: h.daemon.pipeline.stats.updates[ENGINE_SPEED] >= n_engine)

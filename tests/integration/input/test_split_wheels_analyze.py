@@ -8,6 +8,7 @@ from __future__ import annotations
 import copy
 import json
 from pathlib import Path
+from types import SimpleNamespace
 
 import can
 import numpy as np
@@ -20,17 +21,8 @@ from gearcan.sim.run import simulate
 from gearcan.tools.common import setup
 from gearcan.tools.logdecode import decode_log, tick_inputs
 
-SPLIT = [
-    {"name": "WhlFL", "frame_id": 0x300, "start_bit": 0, "length": 16, "scale": 0.01, "unit": "km/h",
-     "message": "Fronts", "cycle_time_ms": 20},
-    {"name": "WhlFR", "frame_id": 0x300, "start_bit": 16, "length": 16, "scale": 0.01},
-    {"name": "WhlRL", "frame_id": 0x301, "start_bit": 0, "length": 16, "scale": 0.01, "unit": "km/h",
-     "message": "Rears", "cycle_time_ms": 20},
-    {"name": "WhlRR", "frame_id": 0x301, "start_bit": 16, "length": 16, "scale": 0.01},
-]  # fmt: skip
 
-
-def _configs(tmp_path: Path) -> tuple[Path, Path]:
+def _configs(tmp_path: Path, split_wheels: SimpleNamespace) -> tuple[Path, Path]:
     base = yaml.safe_load(resources.config("demo.yaml").read_text())
     base["dbc"] = [str(resources.dbc("example_vehicle.dbc"))]
     base["vehicle"] = str(resources.vehicle(resources.DEFAULT_VEHICLE_NAME))
@@ -38,33 +30,17 @@ def _configs(tmp_path: Path) -> tuple[Path, Path]:
     one = tmp_path / "one.yaml"
     one.write_text(yaml.safe_dump(base))
     split = copy.deepcopy(base)
-    split["user_signals"] = SPLIT
-    split["signals"]["wheel_speed"] = {
-        "signals": {"FL": "Fronts.WhlFL", "FR": "Fronts.WhlFR", "RL": "Rears.WhlRL", "RR": "Rears.WhlRR"},
-        "combine": "driven_axle",
-        "driven_axle": "front",
-        "unit": "kmh",
-        "max": 300,
-    }
+    split["user_signals"] = split_wheels.user_signals
+    split["signals"]["wheel_speed"] = split_wheels.signal()
     two = tmp_path / "two.yaml"
     two.write_text(yaml.safe_dump(split))
     return one, two
 
 
-def _logs(tmp_path: Path) -> tuple[Path, Path]:
+def _logs(tmp_path: Path, split_wheels: SimpleNamespace) -> tuple[Path, Path]:
     msgs = messages_from_run(simulate("upshift-1-5", seed=0))
-    out = []
-    for m in msgs:
-        if m.arbitration_id != 0x1A0:
-            out.append(m)
-            continue
-        raw = int.from_bytes(m.data, "little")
-        v = [(raw >> (16 * i)) & 0x7FFF for i in range(4)]  # 15-bit speeds, fault bits dropped
-        for j, (fid, dt) in enumerate(((0x300, 0.0), (0x301, 0.0005))):
-            data = v[2 * j].to_bytes(2, "little") + v[2 * j + 1].to_bytes(2, "little") + bytes(4)
-            out.append(can.Message(timestamp=m.timestamp + dt, arbitration_id=fid, is_extended_id=False, data=data))
     paths = []
-    for name, frames in (("one.log", msgs), ("two.log", sorted(out, key=lambda m: m.timestamp))):
+    for name, frames in (("one.log", msgs), ("two.log", split_wheels.frames(msgs))):
         p = tmp_path / name
         with can.Logger(str(p)) as log:
             for m in frames:
@@ -73,9 +49,9 @@ def _logs(tmp_path: Path) -> tuple[Path, Path]:
     return paths[0], paths[1]
 
 
-def test_split_wheel_messages_analyze_like_one(tmp_path: Path) -> None:
-    one_cfg, two_cfg = _configs(tmp_path)
-    one_log, two_log = _logs(tmp_path)
+def test_split_wheel_messages_analyze_like_one(tmp_path: Path, split_wheels: SimpleNamespace) -> None:
+    one_cfg, two_cfg = _configs(tmp_path, split_wheels)
+    one_log, two_log = _logs(tmp_path, split_wheels)
     held = []
     for cfg, log in ((one_cfg, one_log), (two_cfg, two_log)):
         st = setup(cfg)
