@@ -45,6 +45,16 @@ def test_daemon_against_sim_sends_decodable_output(socketcan_run: VmRun) -> None
     assert 1 in d["statuses"] or 2 in d["statuses"], "never a valid estimate"
 
 
+def test_monitor_reads_daemon_output_with_crc_and_counter_ok(socketcan_run: VmRun) -> None:
+    d = socketcan_run.scenario("live_sim")
+    _show("live_sim monitor", d["monitor"])
+    m = d["monitor"]
+    assert d["monitor_rc"] == 0, "gearcan monitor exits 0: every frame after the first passed the E2E check"
+    assert m["frames"] == 300 and m["undecodable"] == 0
+    assert m["e2e"].get("OK", 0) >= 299 and m["e2e"].get("WRONG SEQUENCE", 0) <= 1  # only the first (INITIAL)
+    assert "WRONGCRC" not in m["p01"] and "REPEATED" not in m["p01"] and "WRONGSEQUENCE" not in m["p01"]
+
+
 def test_daemon_sigterm_exit_code_0(socketcan_run: VmRun) -> None:
     d = socketcan_run.scenario("live_sim")
     assert d["daemon_rc"] == 0

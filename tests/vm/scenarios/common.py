@@ -105,6 +105,8 @@ PREIMPORT = (
     "gearcan.commands.run",
     "gearcan.commands.sim",
     "gearcan.commands.analyze",
+    "gearcan.commands.monitor",
+    "gearcan.service.monitor",
     "gearcan.config.service",
     "gearcan.service.build",
     "gearcan.service.daemon",
@@ -118,8 +120,8 @@ PREIMPORT = (
     "gearcan.tools.common",
     "gearcan.bench.metrics",
 )
-"""What the forked ``gearcan run|sim|analyze`` use (their lazy imports included), not every module: the rest (the
-fleet's dask, calibrate's scipy.ndimage, plots) costs a minute under emulation and nobody here needs it. Nor
+"""What the forked ``gearcan run|sim|analyze|monitor`` use (their lazy imports included), not every module: the
+rest (the fleet's dask, calibrate's scipy.ndimage, plots) costs a minute under emulation and nobody here needs it. Nor
 ``scipy.signal``, which only analyze's batch path imports: that child pays it, during the replay it is compared
 with (``replay_vs_analyze``)."""
 

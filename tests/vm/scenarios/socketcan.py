@@ -7,9 +7,11 @@ Usage: ``socketcan.py --results DIR [--python PY] [SCENARIO...]`` (as root, with
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
+import subprocess
 import time
 from pathlib import Path
 from typing import Any
@@ -38,6 +40,7 @@ CONFIG = REPO / "config" / "vcan.yaml"
 MANEUVER = "paper-launch"
 INPUT_IDS = (0x100, 0x1A0, 0x1A4, 0x3E0, 0x3B0)
 READY_TIMEOUT_S = 240.0
+MONITOR_FRAMES = 300  # 3.6 s of output at 12 ms, well inside the maneuver
 GEAR_NAMES = {0: "N", 9: "R", 15: ""}
 
 
@@ -266,6 +269,12 @@ def live_sim(ctx: Ctx) -> dict[str, Any]:
     ready_s = daemon.wait_ready()
     rec = ctx.path("live-sim.log")
     with candump(ctx, "live", "vcan0") as dump:
+        # the consumer's view beside candump: the E2E receiver of `gearcan monitor` on the daemon's output
+        monitor = ctx.run_gearcan(
+            "live-monitor",
+            ["monitor", "-i", "socketcan", "-c", "vcan0", "--config", str(cfg), "--json"]
+            + ["--count", str(MONITOR_FRAMES)],
+        )
         t_sim = time.time()
         sim = ctx.run_gearcan(
             "live-sim",
@@ -288,6 +297,10 @@ def live_sim(ctx: Ctx) -> dict[str, Any]:
         )
         sim_rc = sim.wait(timeout=300)
         t_sim_end = time.time()
+        try:
+            monitor_rc = monitor.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            monitor_rc = None
         time.sleep(0.5)
     alive = daemon.proc.poll() is None
     rc, stop_s = daemon.stop()
@@ -311,7 +324,20 @@ def live_sim(ctx: Ctx) -> dict[str, Any]:
         "score": score(outputs, al["offset_s"], truth),
         "statuses": sorted({int(o["Status"]) for o in window}),
         "stats": (daemon.stats() or [{}])[-1],
+        "monitor_rc": monitor_rc,
+        "monitor": monitor_summary(ctx.path("live-monitor.log")),
     }
+
+
+def monitor_summary(log: Path) -> dict[str, Any]:
+    """The last ``summary`` line of ``gearcan monitor --json`` in its log ({} when there is none)."""
+    found: dict[str, Any] = {}
+    for line in log.read_text(errors="replace").splitlines():
+        if line.startswith("{"):
+            rec = json.loads(line)
+            if rec.get("event") == "summary":
+                found = rec
+    return found
 
 
 def changes(times: list[float], gears: list[str]) -> list[tuple[float, str]]:
