@@ -83,15 +83,15 @@ def output_id(ctx: Ctx) -> int:
 
 
 class Daemon:
-    """``gearcan run --config CFG`` with its own notify socket (READY/STATUS/WATCHDOG captured with times)."""
+    """``gearcan run [BUS OPTIONS] --config CFG`` with its own notify socket (READY/STATUS/WATCHDOG captured, timed)."""
 
-    def __init__(self, ctx: Ctx, name: str, cfg: Path) -> None:
+    def __init__(self, ctx: Ctx, name: str, cfg: Path, bus_args: tuple[str, ...] = ()) -> None:
         self.ctx, self.name = ctx, name
         self.log = ctx.path(f"{name}.log")
         self.notify = NotifyCapture(Path(f"/tmp/gcvm-{name}-{os.getpid()}.sock"))
         env = self.notify.env(dict(os.environ, PYTHONUNBUFFERED="1"))
         self.t_start = time.time()
-        self.proc = ctx.run_gearcan(name, ["run", "--config", str(cfg)], env=env)
+        self.proc = ctx.run_gearcan(name, ["run", *bus_args, "--config", str(cfg)], env=env)
         self.t_ready: float | None = None
 
     def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> float:
@@ -262,10 +262,11 @@ def smoke(ctx: Ctx) -> dict[str, Any]:
 
 
 def live_sim(ctx: Ctx) -> dict[str, Any]:
-    """``gearcan run`` on vcan0 against ``gearcan sim`` as the ECUs; output read back with candump + cantools."""
+    """``gearcan run -i socketcan -c vcan0`` (its config names vcan9) against ``gearcan sim`` as the ECUs; output read
+    back with candump + cantools and with ``gearcan monitor``."""
     require(ctx, "run", "sim")
-    cfg = write_config(ctx, "live")
-    daemon = Daemon(ctx, "live-daemon", cfg)
+    cfg = write_config(ctx, "live", channel="vcan9")  # the command line's bus options win over the config's
+    daemon = Daemon(ctx, "live-daemon", cfg, bus_args=("-i", "socketcan", "-c", "vcan0"))
     ready_s = daemon.wait_ready()
     rec = ctx.path("live-sim.log")
     with candump(ctx, "live", "vcan0") as dump:
