@@ -23,7 +23,8 @@ COUNTER_MAX = 14
 """P01 alive counter range is 0..14 (0xF is not used)."""
 
 
-def _make_table(poly: int) -> tuple[int, ...]:
+def crc8_table(poly: int) -> tuple[int, ...]:
+    """The 256-entry lookup table of the MSB-first CRC-8 with generator ``poly`` (no reflection)."""
     table = []
     for byte in range(256):
         crc = byte
@@ -33,7 +34,7 @@ def _make_table(poly: int) -> tuple[int, ...]:
     return tuple(table)
 
 
-_TABLE = _make_table(CRC8_POLY)
+_TABLE = crc8_table(CRC8_POLY)
 
 
 def crc8_update(crc: int, data: bytes | bytearray | memoryview) -> int:

@@ -36,7 +36,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from .e2e import crc8_update, p01_crc
+from .e2e import crc8_table, crc8_update, p01_crc
 
 ALGORITHMS = ("crc8_j1850", "autosar_p01", "crc8_h2f", "autosar_p02", "vw_mqb", "xor", "sum", "toyota", "honda")
 """Checksum algorithms by config name."""
@@ -44,17 +44,7 @@ BYTE0_ALGORITHMS = ("autosar_p01", "autosar_p02", "vw_mqb")
 """Algorithms whose checksum is byte 0 by definition (and, for P02/MQB, the counter the low nibble of byte 1)."""
 
 
-def _table(poly: int) -> tuple[int, ...]:
-    out = []
-    for byte in range(256):
-        crc = byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ poly) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-        out.append(crc)
-    return tuple(out)
-
-
-_H2F = _table(0x2F)
+_H2F = crc8_table(0x2F)
 
 
 def crc8_h2f(data: bytes | bytearray, start: int = 0xFF) -> int:

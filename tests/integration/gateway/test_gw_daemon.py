@@ -53,6 +53,15 @@ def paper_launch():
     return run, traffic(run)
 
 
+def _wait(cond: Any, timeout: float = HANG_S) -> bool:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        if cond():
+            return True
+        time.sleep(0.005)
+    return False
+
+
 class Harness:
     def __init__(self, daemon: Daemon, channel: str, capture: OutputCapture, ecu: can.BusABC) -> None:
         self.daemon = daemon
@@ -66,12 +75,7 @@ class Harness:
         return p
 
     def wait_for(self, cond, timeout: float = HANG_S) -> bool:
-        t_end = time.monotonic() + timeout
-        while time.monotonic() < t_end:
-            if cond():
-                return True
-            time.sleep(0.005)
-        return False
+        return _wait(cond, timeout)
 
 
 @contextlib.contextmanager
@@ -420,15 +424,6 @@ class _RecordingNotifier(SdNotifier):
     def notify(self, *lines: str) -> bool:
         self.lines.extend(lines)
         return True
-
-
-def _wait(cond: Any, timeout: float = HANG_S) -> bool:
-    t_end = time.monotonic() + timeout
-    while time.monotonic() < t_end:
-        if cond():
-            return True
-        time.sleep(0.005)
-    return False
 
 
 def test_watchdog_pings_only_while_healthy(tmp_path, paper_launch) -> None:
